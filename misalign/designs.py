@@ -1,0 +1,113 @@
+"""Exoskeleton designs: the registry the study, the comparison and the viewer draw from.
+
+A design is an SDFormat model in ``models/`` plus what the engine needs to know about
+it: its base body, its joints, how its parameters (joint centre, cuff position) are set
+in a plant context, the joint angles it takes when it drives the wrist (robot-led), and
+a vectorised closed form of its cuffs' relative motion for the kinematic level. The
+closed form is checked against Drake's own per-sample evaluation of the same plant in
+the tests, so a new design brings both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+
+R_BodyCuff = RotationMatrix.MakeXRotation(np.pi / 2)
+
+
+@dataclass(frozen=True)
+class CuffMotion:
+    """Motion of a limb cuff frame C relative to the exo cuff frame A, per sample.
+
+    ``p_AC_A_m``: position of Co from Ao expressed in A (N, 3), metres;
+    ``v_AC_A_m_s``: time derivative of those components (N, 3), m/s;
+    ``R_AC``: relative rotation (N, 3, 3), or None when it is the identity;
+    ``w_AC_A_rad_s``: relative angular velocity expressed in A (N, 3), or None for zero.
+    """
+
+    p_AC_A_m: np.ndarray
+    v_AC_A_m_s: np.ndarray
+    R_AC: np.ndarray | None = None
+    w_AC_A_rad_s: np.ndarray | None = None
+
+
+class Design:
+    """Interface of a design; see FixedAxisDesign for the first one."""
+
+    name: str
+    description: str
+    model_url: str
+    base_body: str
+    body_names: tuple
+    joint_names: tuple
+
+    def configure_context(self, plant, model_instance, context, *, centre_mm, hand_cuff_mm):
+        raise NotImplementedError
+
+    def robot_led_joint_angles(self, rud_rad, fe_rad):
+        """Exo joint angles (N, len(joint_names)) when the device drives the wrist."""
+        raise NotImplementedError
+
+    def robot_led_hand_cuff_motion(self, motion, *, centre_mm) -> CuffMotion:
+        """Vectorised closed form of the hand cuff's relative motion, robot-led."""
+        raise NotImplementedError
+
+
+class FixedAxisDesign(Design):
+    """The fixed-axis 2-DOF wrist exoskeleton that ignores d2.
+
+    Its RUD and FE axes meet at a fixed centre c on the forearm axis and are parallel
+    to the human's. Driving its joints with the wrist's angles rotates its hand cuff
+    exactly as the hand's cuff rotates, so robot-led the two cuffs never turn relative
+    to each other; they are offset by the centre's error alone, (d2 - c) along X0:
+
+        p_AC_A = R_0A^T X0 (d2 - c) = [cos b3 cos b4, -cos b3 sin b4, sin b3] (d2 - c)
+
+    in the cuff axes (axial, normal/palmar, lateral/radial), whatever the cuff's place.
+    """
+
+    name = "fixed_axis"
+    description = "fixed-axis 2-DOF exoskeleton (RUD + FE about one fixed centre, ignores d2)"
+    model_url = "package://misalign/fixed_axis_exo.sdf"
+    base_body = "exo_base"
+    body_names = ("exo_base", "exo_gimbal", "exo_hand_link")
+    joint_names = ("exo_rud", "exo_fe")
+
+    def configure_context(self, plant, model_instance, context, *, centre_mm, hand_cuff_mm):
+        X_BaseCentre = RigidTransform([centre_mm * 1e-3, 0.0, 0.0])
+        plant.GetFrameByName("centre", model_instance).SetPoseInParentFrame(
+            context, X_BaseCentre)
+        joint = plant.GetJointByName("exo_rud", model_instance)
+        joint.frame_on_parent().SetPoseInParentFrame(context, X_BaseCentre)
+        plant.GetFrameByName("hand_cuff", model_instance).SetPoseInParentFrame(
+            context, RigidTransform(R_BodyCuff, [hand_cuff_mm * 1e-3, 0.0, 0.0]))
+
+    def robot_led_joint_angles(self, rud_rad, fe_rad):
+        return np.stack([rud_rad, fe_rad], axis=-1)
+
+    def robot_led_hand_cuff_motion(self, motion, *, centre_mm):
+        c3, s3 = np.cos(motion.rud_rad), np.sin(motion.rud_rad)
+        c4, s4 = np.cos(motion.fe_rad), np.sin(motion.fe_rad)
+        offset_m = (motion.d2_mm - centre_mm) * 1e-3
+        offset_rate_m_s = motion.d2_rate_mm_s * 1e-3
+        rud_rate, fe_rate = motion.rud_rate_rad_s, motion.fe_rate_rad_s
+        direction = np.stack([c3 * c4, -c3 * s4, s3], axis=-1)
+        direction_rate = np.stack([-s3 * c4 * rud_rate - c3 * s4 * fe_rate,
+                                   s3 * s4 * rud_rate - c3 * c4 * fe_rate,
+                                   c3 * rud_rate], axis=-1)
+        return CuffMotion(
+            p_AC_A_m=direction * offset_m[:, None],
+            v_AC_A_m_s=direction_rate * offset_m[:, None] + direction * offset_rate_m_s[:, None])
+
+
+DESIGNS = {design.name: design for design in (FixedAxisDesign(),)}
+
+
+def design_by_name(name) -> Design:
+    try:
+        return DESIGNS[name]
+    except KeyError:
+        raise ValueError(f"unknown design {name!r} (known: {', '.join(sorted(DESIGNS))})") from None

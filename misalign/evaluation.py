@@ -1,0 +1,211 @@
+"""Evaluation levels: strap displacement, strap forces and exo joint loads along a motion.
+
+Three levels, which agree where physics says they must:
+
+* ``kinematic`` (robot-led): both sides prescribed. The design's vectorised closed form
+  gives each cuff's relative motion, the bushing law gives the strap force (stiffness
+  and damping), and statics gives the exo joint torques. It equals Drake's per-sample
+  evaluation of the same plant (``evaluate_with_drake_per_sample``), which the tests
+  and the bench use as the oracle.
+* ``quasi-static``: the passive degrees of freedom (human-led: the exo base on its
+  forearm strap and the exo joints) are solved for force balance of the strap springs
+  and gravity at every sample; rates and inertia are ignored (an infinitely slow
+  motion). Robot-led nothing is passive, so it is the kinematic level without damping.
+* ``dynamic``: Drake's Simulator with inertia, the human joints following the recording
+  through stiff PD control (see ``misalign.simulation``).
+
+Conventions of every result: strap quantities are in the exo cuff's axes (axial along
+the limb, normal palmar positive, lateral radial positive); displacement is the limb
+cuff's centre relative to the exo cuff's centre; force and torque are what the strap
+applies to the limb (torque about the limb cuff's centre).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.tree import MultibodyForces
+
+from misalign.motion import WristMotion
+from misalign.plant import (WristExoPlant, configure_context, set_exo_joints,
+                            set_human_joints)
+
+
+@dataclass(frozen=True)
+class StrapLoads:
+    """One strap over the samples, (N, 3) arrays in the exo cuff's axes."""
+
+    displacement_m: np.ndarray
+    force_n: np.ndarray
+    torque_nm: np.ndarray
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    level: str
+    hand: StrapLoads
+    forearm: StrapLoads
+    exo_angles_rad: np.ndarray
+    exo_torques_nm: np.ndarray
+    # Free-form facts worth recording (solver iterations, time step, ...).
+    diagnostics: dict
+
+
+class EvaluationError(RuntimeError):
+    """Numerical trouble: a solve that did not converge, a diverging simulation."""
+
+
+def _cross(a, b):
+    return np.cross(a, b)
+
+
+def strap_loads_aligned(p_AC_A_m, v_AC_A_m_s, strap_settings, *, damping=True):
+    """Bushing law for cuffs that do not rotate relative to each other (R_AC = I).
+
+    Drake's LinearBushingRollPitchYaw then reduces to f = -K r - D r_dot in A, applied
+    at the midpoint Bo, so its moment about Co is (-r/2) x f.
+    """
+    k = np.asarray(strap_settings.force_stiffness_n_per_m())
+    force = -k * p_AC_A_m
+    if damping:
+        force = force - np.asarray(strap_settings.force_damping_n_s_per_m()) * v_AC_A_m_s
+    torque = _cross(-0.5 * p_AC_A_m, force)
+    return StrapLoads(displacement_m=p_AC_A_m, force_n=force, torque_nm=torque)
+
+
+def _exo_mass_properties(system: WristExoPlant):
+    """(mass_kg, p_BodyCom_m) of each exo body, in the design's body order."""
+    plant = system.plant
+    context = plant.CreateDefaultContext()
+    configure_context(system, context)
+    properties = []
+    for name in system.design.body_names:
+        body = plant.GetBodyByName(name, system.exo)
+        properties.append((body.get_mass(context), np.array(body.CalcCenterOfMassInBodyFrame(context))))
+    return properties
+
+
+def _rotation_hand(rud_rad, fe_rad):
+    """R_0Hand = Rz(rud) Ry(-fe): the hand body (and the fixed-axis exo hand link)."""
+    c3, s3 = np.cos(rud_rad), np.sin(rud_rad)
+    c4, s4 = np.cos(fe_rad), np.sin(fe_rad)
+    R = np.empty(rud_rad.shape + (3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = c3 * c4, -s3, -c3 * s4
+    R[..., 1, 0], R[..., 1, 1], R[..., 1, 2] = s3 * c4, c3, -s3 * s4
+    R[..., 2, 0], R[..., 2, 1], R[..., 2, 2] = s4, 0.0, c4
+    return R
+
+
+def _robot_led_statics(system, motion, hand: StrapLoads, exo_angles_rad):
+    """Exo joint torques the motors must supply, and the load on the rigid forearm mount.
+
+    Statics of the fixed-axis chain (inertia ignored): the strap's reaction on the exo
+    (-f at the strap midpoint Bo, and -t) plus the links' weight, balanced by the
+    motors about each joint axis and by the mount for the rest.
+    """
+    settings = system.settings
+    gravity = np.asarray(settings.gravity_in_forearm_m_s2)
+    centre = np.array([system.exo_centre_mm * 1e-3, 0.0, 0.0])
+    (m_base, com_base), (m_gimbal, com_gimbal), (m_link, com_link) = _exo_mass_properties(system)
+    rud, fe = exo_angles_rad[:, 0], exo_angles_rad[:, 1]
+    R_0Link = _rotation_hand(rud, fe)
+    # Cuff axes are the link's turned by +90 deg about X: cuff Y = link Z, cuff Z = -link Y.
+    R_0Cuff = np.stack([R_0Link[..., 0], R_0Link[..., 2], -R_0Link[..., 1]], axis=-1)
+    hand_cuff = settings.anthropometry.hand_cuff_mm * 1e-3
+    p_Bo = centre + R_0Link[..., 0] * hand_cuff + np.einsum(
+        "nij,nj->ni", R_0Cuff, 0.5 * hand.displacement_m)
+    force_on_exo = -np.einsum("nij,nj->ni", R_0Cuff, hand.force_n)
+    # The pure bushing torque t on the exo is -(torque about Co - moment of f about Co).
+    t_on_exo = -(np.einsum("nij,nj->ni", R_0Cuff, hand.torque_nm)
+                 - _cross(-0.5 * np.einsum("nij,nj->ni", R_0Cuff, hand.displacement_m),
+                          -force_on_exo))
+    p_link_com = centre + np.einsum("nij,j->ni", R_0Link, com_link)
+    R_0Gimbal = _rotation_hand(rud, np.zeros_like(rud))
+    p_gimbal_com = centre + np.einsum("nij,j->ni", R_0Gimbal, com_gimbal)
+    moment_link = (_cross(p_Bo - centre, force_on_exo) + t_on_exo
+                   + _cross(p_link_com - centre, m_link * gravity))
+    moment_gimbal = _cross(p_gimbal_com - centre, m_gimbal * gravity)
+    fe_axis = -R_0Gimbal[..., 1]
+    rud_axis = np.array([0.0, 0.0, 1.0])
+    torque_fe = -np.einsum("ni,ni->n", moment_link, fe_axis)
+    torque_rud = -(moment_link + moment_gimbal) @ rud_axis
+    # Mount load on the forearm = everything the exo carries: strap reaction and weight.
+    mount_force_0 = force_on_exo + (m_base + m_gimbal + m_link) * gravity
+    # Forearm cuff axes are constant: X0, Z0 (palmar), -Y0 (radial).
+    R_0ForearmCuff = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+    mount_force = mount_force_0 @ R_0ForearmCuff
+    zeros = np.zeros_like(mount_force)
+    forearm = StrapLoads(displacement_m=zeros, force_n=mount_force, torque_nm=zeros.copy())
+    return np.stack([torque_rud, torque_fe], axis=-1), forearm
+
+
+def evaluate_kinematic(system: WristExoPlant, motion: WristMotion, *, damping=True):
+    """Kinematic level (robot-led): vectorised closed form over all samples."""
+    if system.mode != "robot-led":
+        raise ValueError("the kinematic level needs mode robot-led (human-led has passive "
+                         "degrees of freedom: use quasi-static or dynamic)")
+    cuff = system.design.robot_led_hand_cuff_motion(motion, centre_mm=system.exo_centre_mm)
+    if cuff.R_AC is not None:
+        raise NotImplementedError("rotating robot-led cuffs need the general bushing law")
+    hand = strap_loads_aligned(cuff.p_AC_A_m, cuff.v_AC_A_m_s, system.settings.hand_strap,
+                               damping=damping)
+    exo_angles = system.design.robot_led_joint_angles(motion.rud_rad, motion.fe_rad)
+    torques, forearm = _robot_led_statics(system, motion, hand, exo_angles)
+    return EvaluationResult(level="kinematic" if damping else "quasi-static", hand=hand,
+                            forearm=forearm, exo_angles_rad=exo_angles,
+                            exo_torques_nm=torques, diagnostics={})
+
+
+def _spatial_force_in_A(system, context, bushing, frame_A, frame_C):
+    """Bushing force/torque on C, about Co, in A's axes. Drake 1.51 returns it in C."""
+    plant = system.plant
+    F_C_C = bushing.CalcBushingSpatialForceOnFrameC(context)
+    R_AC = plant.CalcRelativeRotationMatrix(context, frame_A, frame_C).matrix()
+    return R_AC @ F_C_C.translational(), R_AC @ F_C_C.rotational()
+
+
+def evaluate_with_drake_per_sample(system: WristExoPlant, motion: WristMotion,
+                                   exo_angles_rad=None, exo_rates_rad_s=None,
+                                   X_ForearmExoBase=None):
+    """Drake's own evaluation, one sample at a time: the oracle for the closed forms.
+
+    Sets every joint in a plant context and asks Drake for the cuffs' relative pose
+    (CalcRelativeTransform), the bushing force and the generalized forces the motors
+    must supply (inverse dynamics at zero acceleration, minus inertia: statics).
+    """
+    plant = system.plant
+    context = plant.CreateDefaultContext()
+    configure_context(system, context)
+    if exo_angles_rad is None:
+        exo_angles_rad = system.design.robot_led_joint_angles(motion.rud_rad, motion.fe_rad)
+        exo_rates_rad_s = system.design.robot_led_joint_angles(motion.rud_rate_rad_s,
+                                                               motion.fe_rate_rad_s)
+    A, C = system.frame("exo_hand_cuff"), system.frame("human_hand_cuff")
+    n = motion.samples
+    p = np.empty((n, 3))
+    f = np.empty((n, 3))
+    t = np.empty((n, 3))
+    torques = np.empty((n, len(system.exo_joints)))
+    forces = MultibodyForces(plant)
+    for i in range(n):
+        set_human_joints(system, context, motion.d2_mm[i], motion.rud_rad[i], motion.fe_rad[i],
+                         motion.d2_rate_mm_s[i], motion.rud_rate_rad_s[i], motion.fe_rate_rad_s[i])
+        set_exo_joints(system, context, exo_angles_rad[i], exo_rates_rad_s[i])
+        if X_ForearmExoBase is not None:
+            plant.SetFreeBodyPose(context, plant.GetBodyByName(system.design.base_body,
+                                                               system.exo), X_ForearmExoBase[i])
+        p[i] = plant.CalcRelativeTransform(context, A, C).translation()
+        f[i], t[i] = _spatial_force_in_A(system, context, system.hand_strap, A, C)
+        plant.CalcForceElementsContribution(context, forces)
+        # Statics: generalized forces of gravity and straps, without the velocity
+        # terms' inertia (Coriolis) which the kinematic level leaves out too.
+        generalized = plant.CalcGeneralizedForces(context, forces)
+        for j, joint in enumerate(system.exo_joints):
+            torques[i, j] = -generalized[joint.velocity_start()]
+    hand = StrapLoads(displacement_m=p, force_n=f, torque_nm=t)
+    zeros = np.zeros_like(p)
+    return EvaluationResult(level="drake-per-sample", hand=hand,
+                            forearm=StrapLoads(zeros, zeros, zeros),
+                            exo_angles_rad=np.asarray(exo_angles_rad),
+                            exo_torques_nm=torques, diagnostics={})

@@ -1,0 +1,57 @@
+"""The wrist's motion over time: a trajectory's angles plus d2 from a d2 model.
+
+This is the output of the wrist-model stage and the input of every evaluation level:
+``WristMotion`` holds, per sample, the human joint values of the improved model (d2 in
+mm, RUD and FE in rad) and their rates, all on the trajectory's uniform time base.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class WristMotion:
+    time_s: np.ndarray
+    d2_mm: np.ndarray
+    rud_rad: np.ndarray
+    fe_rad: np.ndarray
+    d2_rate_mm_s: np.ndarray
+    rud_rate_rad_s: np.ndarray
+    fe_rate_rad_s: np.ndarray
+    # Where d2 came from: a d2 model's name, or "measured".
+    d2_source: str
+
+    @property
+    def samples(self):
+        return len(self.time_s)
+
+
+def _rate(values, time_s):
+    # Second-order central differences inside, second-order one-sided at the ends:
+    # the same rule the trajectory stage documents for its angle rates.
+    return np.gradient(values, time_s, edge_order=2) if len(values) > 2 else np.gradient(values, time_s)
+
+
+def wrist_motion(time_s, rud_rad, fe_rad, *, d2_model=None, d2_mm=None) -> WristMotion:
+    """Joint values and rates of the human chain along a trajectory.
+
+    d2 is the measured one when ``d2_mm`` is given, else ``d2_model(rud, fe)``; a d2
+    model with a pole on the trajectory raises its own error here, before any plant
+    sees the motion.
+    """
+    time_s = np.asarray(time_s, dtype=float)
+    rud_rad = np.asarray(rud_rad, dtype=float)
+    fe_rad = np.asarray(fe_rad, dtype=float)
+    if d2_mm is not None:
+        d2_mm = np.asarray(d2_mm, dtype=float)
+        source = "measured"
+    else:
+        d2_mm = np.asarray(d2_model(rud_rad, fe_rad), dtype=float)
+        source = getattr(d2_model, "name", type(d2_model).__name__)
+    return WristMotion(time_s=time_s, d2_mm=d2_mm, rud_rad=rud_rad, fe_rad=fe_rad,
+                       d2_rate_mm_s=_rate(d2_mm, time_s),
+                       rud_rate_rad_s=_rate(rud_rad, time_s),
+                       fe_rate_rad_s=_rate(fe_rad, time_s), d2_source=source)
