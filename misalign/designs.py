@@ -103,6 +103,45 @@ class FixedAxisDesign(Design):
             v_AC_A_m_s=direction_rate * offset_m[:, None] + direction * offset_rate_m_s[:, None])
 
 
+    def exo_kinematics(self, R_0Base, p_0Base_m, angles_rad, *, centre_mm, hand_cuff_mm,
+                       forearm_cuff_mm, coms_m):
+        """Poses of the exo's cuff frames, its bodies' centres of mass and its joint axes
+        for a floating base (R_0Base (N,3,3), p_0Base_m (N,3)) and joint angles (N,2).
+
+        Returns a dict: ``forearm_cuff`` and ``hand_cuff`` as (R_0A, p_0A), ``coms``
+        (one (N,3) per body in body_names order) and ``joints``, one (axis_0 (N,3),
+        point_0 (N,3), indices of the bodies it carries) per joint in joint_names order.
+        """
+        centre = R_0Base[..., :, 0] * (centre_mm * 1e-3) + p_0Base_m
+        R_0Gimbal = np.einsum("nij,njk->nik", R_0Base, _rotation_z(angles_rad[:, 0]))
+        R_0Link = np.einsum("nij,njk->nik", R_0Gimbal, _rotation_y(-angles_rad[:, 1]))
+        R_forearm_cuff = np.stack([R_0Base[..., 0], R_0Base[..., 2], -R_0Base[..., 1]], axis=-1)
+        p_forearm_cuff = p_0Base_m - R_0Base[..., :, 0] * (forearm_cuff_mm * 1e-3)
+        R_hand_cuff = np.stack([R_0Link[..., 0], R_0Link[..., 2], -R_0Link[..., 1]], axis=-1)
+        p_hand_cuff = centre + R_0Link[..., :, 0] * (hand_cuff_mm * 1e-3)
+        com_base, com_gimbal, com_link = coms_m
+        coms = (p_0Base_m + R_0Base @ com_base, centre + R_0Gimbal @ com_gimbal,
+                centre + R_0Link @ com_link)
+        joints = ((R_0Base[..., :, 2], centre, (1, 2)), (-R_0Gimbal[..., :, 1], centre, (2,)))
+        return {"forearm_cuff": (R_forearm_cuff, p_forearm_cuff),
+                "hand_cuff": (R_hand_cuff, p_hand_cuff), "coms": coms, "joints": joints,
+                "strap_bodies": {"forearm_cuff": 0, "hand_cuff": 2}}
+
+
+def _rotation_z(angle):
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.zeros(angle.shape + (3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
+def _rotation_y(angle):
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.zeros(angle.shape + (3, 3))
+    R[..., 0, 0], R[..., 0, 2], R[..., 2, 0], R[..., 2, 2], R[..., 1, 1] = c, s, -s, c, 1.0
+    return R
+
+
 DESIGNS = {design.name: design for design in (FixedAxisDesign(),)}
 
 
