@@ -1,0 +1,351 @@
+"""Fit Yu & Xu's d2 law, eq. (fit_z), and validate it the way the paper does.
+
+Pipeline: fingertip poses in the sensor frame -> the improved model's inverse
+kinematics (misalign.wrist.angles_from_sensor_poses) -> (beta3, beta4, d2) per
+sample -> fit the eleven coefficients a1..a11 on a random choice of subjects
+(paper: 9) -> validate on the others (paper: 16) with per-subject deviation and
+percentage error. By default it runs on a SYNTHETIC cohort (misalign.cohort) whose
+true d2 law is known; with --csv it runs on your data.
+
+CSV layouts (header row required; one row per sample; extra columns ignored):
+  angles: subject, rud_deg, fe_deg, d2_mm
+          (IK already done; rud = beta3 ulnar-positive, fe = beta4 flexion-positive)
+  poses:  subject, a4_mm, x_mm, y_mm, z_mm, r11, r12, r13, r21, r22, r23, r31, r32, r33
+          (fingertip pose of frame {5} in the sensor frame {L}: position and the
+          row-major rotation matrix; needs --sensor-origin-mm, the sensor origin
+          p_0Lorg in the forearm frame {0} of eq. 0l_trans)
+
+Writes a JSON (--out) that misalign.d2.d2_model_by_name(path) loads. Bad input ->
+one line on stderr, exit status 2, no output file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import misalign
+from misalign import cohort as cohort_module
+from misalign import d2 as d2_module
+from misalign import wrist
+
+PROGRAM = "misalign.fit"
+MIN_SAMPLES = 30  # 11 coefficients: demand ~3 samples per unknown before fitting
+
+
+class InputError(Exception):
+    """Bad user input: reported as one line, exit status 2."""
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    def error(self, message):
+        sys.stderr.write(f"{PROGRAM}: error: {message}\n")
+        sys.exit(2)
+
+
+def _parse_vector3(text):
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z in mm, got {text!r}") from None
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected three finite numbers X,Y,Z, got {text!r}")
+    return values
+
+
+def build_parser():
+    parser = _OneLineParser(prog=PROGRAM, description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--csv", type=Path, default=None,
+                        help="your recordings (layouts above); default: the SYNTHETIC cohort")
+    parser.add_argument("--sensor-origin-mm", type=_parse_vector3, default=None,
+                        metavar="X,Y,Z",
+                        help="sensor origin p_0Lorg in the forearm frame {0} (mm); "
+                             "required for the poses layout")
+    parser.add_argument("--subjects", type=int, default=25,
+                        help="synthetic cohort size (paper: 25 subjects)")
+    parser.add_argument("--fit-subjects", type=int, default=9,
+                        help="subjects drawn at random for fitting; the rest validate "
+                             "(paper: 9 fit, 16 validate)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seeds the synthetic cohort, the fit/validation split and the SGA")
+    parser.add_argument("--method", choices=("lsq", "sga"), default="lsq",
+                        help="lsq: constrained least squares, global optimum with the "
+                             "denominator kept away from zero on the data (default); "
+                             "sga: the paper's Simple Genetic Algorithm")
+    parser.add_argument("--generations", type=int, default=2000,
+                        help="SGA generation budget (population 20)")
+    parser.add_argument("--fe-sign", type=int, choices=(1, -1), default=1,
+                        help="+1: fit in beta4 flexion-positive (Table I); -1: in "
+                             "extension-positive beta4 (the reading of eq. fit_d that "
+                             "matches the paper's text)")
+    parser.add_argument("--denominator-margin", type=float, default=0.25,
+                        help="smallest allowed denominator of eq. fit_z on the data and "
+                             "a padded box around it, as a fraction of its neutral value "
+                             "1: keeps the fit from parking a pole next to noisy samples")
+    parser.add_argument("--domain-padding-deg", type=float, default=3.0,
+                        help="padding of the data's (beta3, beta4) box on which the "
+                             "denominator margin is enforced (deg)")
+    parser.add_argument("--out", type=Path, default=Path("results/fit.json"),
+                        help="output JSON (written atomically)")
+    return parser
+
+
+# ------------------------------------------------------------------------ input
+
+
+def _read_csv(path, sensor_origin_mm):
+    """{subject: (rud_rad, fe_rad, d2_mm)} from a CSV in either layout."""
+    try:
+        handle = path.open(newline="")
+    except OSError as error:
+        raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
+    with handle:
+        reader = csv.reader(handle)
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise InputError(f"{path}: empty file (no header row)") from None
+        except (csv.Error, UnicodeDecodeError) as error:
+            raise InputError(f"{path}: not a CSV file: {error}") from None
+        header = [h.strip() for h in header]
+        if all(c in header for c in cohort_module.ANGLE_COLUMNS):
+            layout, numeric = "angles", cohort_module.ANGLE_COLUMNS[1:]
+        elif all(c in header for c in cohort_module.POSE_COLUMNS):
+            layout, numeric = "poses", cohort_module.POSE_COLUMNS[1:]
+        else:
+            wanted = (cohort_module.POSE_COLUMNS if any(c in header for c in ("x_mm", "r11"))
+                      else cohort_module.ANGLE_COLUMNS)
+            missing = [c for c in wanted if c not in header]
+            raise InputError(f"{path}: missing column(s) {', '.join(missing)}")
+        if layout == "poses" and sensor_origin_mm is None:
+            raise InputError(f"{path}: the poses layout needs --sensor-origin-mm X,Y,Z")
+        position = {c: header.index(c) for c in ("subject",) + tuple(numeric)}
+        subjects, rows = [], []
+        try:
+            for row_number, row in enumerate(reader, start=2):
+                if not row or all(not cell.strip() for cell in row):
+                    continue
+                if len(row) < len(header):
+                    raise InputError(f"{path} row {row_number}: {len(row)} cells, "
+                                     f"header has {len(header)}")
+                values = []
+                for column in numeric:
+                    cell = row[position[column]].strip()
+                    try:
+                        value = float(cell)
+                    except ValueError:
+                        raise InputError(f"{path} row {row_number} column {column}: "
+                                         f"not a number {cell!r}") from None
+                    if not math.isfinite(value):
+                        raise InputError(f"{path} row {row_number} column {column}: "
+                                         f"not finite {cell!r}")
+                    values.append(value)
+                subjects.append(row[position["subject"]].strip())
+                rows.append(values)
+        except (csv.Error, UnicodeDecodeError) as error:
+            raise InputError(f"{path}: not a CSV file: {error}") from None
+    if len(rows) < MIN_SAMPLES:
+        raise InputError(f"{path}: {len(rows)} samples; fitting 11 coefficients needs "
+                         f"at least {MIN_SAMPLES}")
+    data = np.array(rows)
+    subject_ids = np.array(subjects)
+    result = {}
+    for subject in dict.fromkeys(subjects):  # first-appearance order
+        block = data[subject_ids == subject]
+        if layout == "angles":
+            result[subject] = (np.radians(block[:, 0]), np.radians(block[:, 1]), block[:, 2])
+        else:
+            a4_mm = block[:, 0]
+            if np.any(a4_mm <= 0):
+                raise InputError(f"{path}: subject {subject!r} has a4_mm <= 0")
+            X_L5 = np.zeros((block.shape[0], 4, 4))
+            X_L5[:, :3, 3] = block[:, 1:4]
+            X_L5[:, :3, :3] = block[:, 4:13].reshape(-1, 3, 3)
+            X_L5[:, 3, 3] = 1.0
+            d2_mm, rud, fe = wrist.angles_from_sensor_poses(X_L5, np.asarray(sensor_origin_mm),
+                                                            a4_mm)
+            result[subject] = (rud, fe, d2_mm)
+    return result
+
+
+def _synthetic_subjects(subjects, seed):
+    cohort = cohort_module.make_cohort(subjects=subjects, seed=seed)
+    measured = {}
+    for trial in cohort.subjects:
+        d2_mm, rud, fe = trial.inverse_kinematics()
+        measured[trial.subject_id] = (rud, fe, d2_mm)
+    return measured, cohort
+
+
+# ------------------------------------------------------------------------ pipeline
+
+
+def run(arguments):
+    """Fit and validate; returns the JSON document (a dict)."""
+    if arguments.csv is not None:
+        measured = _read_csv(arguments.csv, arguments.sensor_origin_mm)
+        source = {"kind": "csv", "path": str(arguments.csv)}
+        cohort = None
+    else:
+        if arguments.subjects < 2:
+            raise InputError("--subjects must be at least 2")
+        measured, cohort = _synthetic_subjects(arguments.subjects, arguments.seed)
+        source = {"kind": "synthetic-cohort", "subjects": arguments.subjects,
+                  "seed": arguments.seed, "truth_d2_law": cohort_module.TRUTH_D2_LAW.to_dict()}
+    ids = list(measured)
+    if not 1 <= arguments.fit_subjects <= len(ids):
+        raise InputError(f"--fit-subjects must be between 1 and {len(ids)} (subjects in the data)")
+    rng = np.random.Generator(np.random.PCG64(arguments.seed))
+    chosen = set(rng.choice(len(ids), size=arguments.fit_subjects, replace=False).tolist())
+    fit_ids = [s for i, s in enumerate(ids) if i in chosen]
+    validation_ids = [s for i, s in enumerate(ids) if i not in chosen]
+    rud = np.concatenate([measured[s][0] for s in fit_ids])
+    fe = np.concatenate([measured[s][1] for s in fit_ids])
+    observed = np.concatenate([measured[s][2] for s in fit_ids])
+    if observed.size < MIN_SAMPLES:
+        raise InputError(f"the fit subjects have {observed.size} samples; fitting 11 "
+                         f"coefficients needs at least {MIN_SAMPLES}")
+    try:
+        result = d2_module.RationalD2.fit(
+            rud, fe, observed, method=arguments.method, seed=arguments.seed,
+            fe_sign=arguments.fe_sign, generations=arguments.generations,
+            denominator_margin=arguments.denominator_margin,
+            domain_padding_deg=arguments.domain_padding_deg, name=f"fitted-{arguments.method}")
+    except d2_module.D2FitError as error:
+        raise InputError(f"fit failed: {error}") from None
+    model = result.model
+    estimated = model(rud, fe)
+    fit_stats = d2_module.goodness_of_fit(observed, estimated)
+    validation = None
+    if validation_ids:
+        try:
+            validation = d2_module.validate_per_subject(
+                model, {s: measured[s] for s in validation_ids})
+        except d2_module.D2PoleError as error:
+            raise InputError(f"the fitted model has a pole on the validation data: {error}") from None
+    truth_check = None
+    if cohort is not None:
+        # SYNTHETIC only: how close the fitted law is to the known truth (no offsets).
+        truth = cohort_module.TRUTH_D2_LAW
+        all_rud = np.concatenate([measured[s][0] for s in ids])
+        all_fe = np.concatenate([measured[s][1] for s in ids])
+        difference = model(all_rud, all_fe) - truth(all_rud, all_fe)
+        truth_check = {"rms_mm": float(np.sqrt(np.mean(difference ** 2))),
+                       "max_abs_mm": float(np.max(np.abs(difference)))}
+    import scipy
+    document = {
+        "format": "misalign.d2-fit", "format_version": 1,
+        "model": model.to_dict(),
+        "coefficients": {f"a{i + 1}": float(c) for i, c in enumerate(model.coefficients)},
+        "fe_sign": model.fe_sign, "method": arguments.method, "seed": arguments.seed,
+        "fit": result.to_dict(),
+        "goodness_of_fit": {k: fit_stats[k] for k in ("n", "sse", "rmse", "r", "r2",
+                                                       "spearman_rho", "spearman_p")},
+        "validation": validation,
+        "truth_check_synthetic": truth_check,
+        "fit_subjects": fit_ids, "validation_subjects": validation_ids,
+        "source": source,
+        "parameters": {"fit_subjects": arguments.fit_subjects, "method": arguments.method,
+                       "generations": arguments.generations, "fe_sign": arguments.fe_sign,
+                       "denominator_margin": arguments.denominator_margin,
+                       "domain_padding_deg": arguments.domain_padding_deg,
+                       "sensor_origin_mm": arguments.sensor_origin_mm},
+        "paper": {"coefficients": list(d2_module.PUBLISHED_COEFFICIENTS),
+                  "goodness_of_fit": d2_module.PAPER_GOODNESS_OF_FIT,
+                  "validation": d2_module.PAPER_VALIDATION},
+        "versions": {"misalign": misalign.__version__, "numpy": np.__version__,
+                     "scipy": scipy.__version__},
+    }
+    return document
+
+
+def format_report(document):
+    lines = []
+    source = document["source"]
+    if source["kind"] == "synthetic-cohort":
+        lines.append(f"SYNTHETIC cohort: {source['subjects']} subjects, seed {source['seed']}")
+    else:
+        lines.append(f"data: {source['path']}")
+    lines.append(f"fit on {len(document['fit_subjects'])} subjects, validate on "
+                 f"{len(document['validation_subjects'])}; method {document['method']}, "
+                 f"fe_sign {document['fe_sign']:+d}")
+    lines.append("")
+    lines.append(f"{'coefficient':<12}{'fitted':>14}{'paper (fit_d)':>16}")
+    for (name, value), paper in zip(document["coefficients"].items(),
+                                    document["paper"]["coefficients"]):
+        lines.append(f"{name:<12}{value:>14.4f}{paper:>16.2f}")
+    lines.append("")
+    g, pg = document["goodness_of_fit"], document["paper"]["goodness_of_fit"]
+    lines.append(f"{'fit statistic':<28}{'ours':>14}{'paper':>10}")
+    lines.append(f"{'N samples':<28}{g['n']:>14d}{'~4151*':>10}")
+    for key, label in (("sse", "SSE (mm^2)"), ("rmse", "RMSE (mm)"), ("r", "R"),
+                       ("r2", "R^2 = 1 - SSE/SST")):
+        lines.append(f"{label:<28}{g[key]:>14.4f}{pg[key]:>10.2f}")
+    lines.append(f"{'Spearman rho (obs vs est)':<28}{g['spearman_rho']:>14.4f}{'':>10}")
+    v, pv = document["validation"], document["paper"]["validation"]
+    if v is not None:
+        lines.append("")
+        lines.append(f"validation on {v['subjects']} subjects (across-subject mean +- SD of "
+                     "per-subject means)")
+        lines.append(f"{'deviation est - obs (mm)':<28}"
+                     f"{v['deviation_mean_mm']:>8.2f} +- {v['deviation_sd_mm']:<6.2f}"
+                     f"  paper {pv['deviation_mean_mm']:.2f} +- {pv['deviation_sd_mm']:.2f}")
+        lines.append(f"{'percentage error (%)':<28}"
+                     f"{v['percentage_error_mean']:>8.2f} +- {v['percentage_error_sd']:<6.2f}"
+                     f"  paper {pv['percentage_error_mean']:.2f} +- {pv['percentage_error_sd']:.2f}")
+    if document["truth_check_synthetic"] is not None:
+        t = document["truth_check_synthetic"]
+        lines.append(f"fitted law vs SYNTHETIC truth: RMS {t['rms_mm']:.3f} mm, "
+                     f"max {t['max_abs_mm']:.3f} mm")
+    lines.append("* implied by the paper's SSE / RMSE^2")
+    return "\n".join(lines)
+
+
+def _write_atomically(path, text):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(descriptor, "w") as handle:
+            handle.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+        raise
+
+
+def main(argv=None):
+    arguments = build_parser().parse_args(argv)
+    try:
+        if arguments.generations < 1:
+            raise InputError("--generations must be at least 1")
+        if not 0.0 < arguments.denominator_margin <= 1.0:
+            raise InputError("--denominator-margin must be in (0, 1]")
+        if not (arguments.domain_padding_deg >= 0.0):
+            raise InputError("--domain-padding-deg must be >= 0")
+        document = run(arguments)
+        text = json.dumps(document, indent=2, sort_keys=True, allow_nan=True) + "\n"
+        _write_atomically(arguments.out, text)
+    except InputError as error:
+        sys.stderr.write(f"{PROGRAM}: error: {error}\n")
+        return 2
+    except OSError as error:
+        sys.stderr.write(f"{PROGRAM}: error: {arguments.out}: {error.strerror or error}\n")
+        return 2
+    print(format_report(document))
+    print(f"wrote {arguments.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
