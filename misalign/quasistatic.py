@@ -158,3 +158,25 @@ def solve_quasi_static(system: WristExoPlant, motion: WristMotion) -> Evaluation
                             diagnostics={"newton_iterations": iterations,
                                          "base_rotation_vector_rad": x[:, 0:3],
                                          "base_translation_m": x[:, 3:6]})
+
+
+def equilibrium_at_start(*, settings, design, exo_centre_mm, motion: WristMotion):
+    """(X_WorldExoBase, exo angles) of the device at rest on its straps at sample 0.
+
+    The dynamic level starts from here, so it shows the response to the motion rather
+    than the device settling onto its straps.
+    """
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from misalign.motion import WristMotion as Motion
+    from misalign.plant import add_wrist_and_exo
+    system = add_wrist_and_exo(MultibodyPlant(0.0), design=design, mode="human-led",
+                               settings=settings, exo_centre_mm=exo_centre_mm)
+    first = Motion(*(np.asarray(getattr(motion, f))[:1] for f in
+                     ("time_s", "d2_mm", "rud_rad", "fe_rad", "d2_rate_mm_s",
+                      "rud_rate_rad_s", "fe_rate_rad_s")), d2_source=motion.d2_source)
+    result = solve_quasi_static(system, first)
+    R = rotation_from_vector(result.diagnostics["base_rotation_vector_rad"])[0]
+    X = RigidTransform(RotationMatrix(R), result.diagnostics["base_translation_m"][0])
+    return X, result.exo_angles_rad[0]

@@ -174,7 +174,12 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
     exo_torques = np.zeros((n, len(system.exo_joints)))
     for i, time_s in enumerate(motion.time_s):
         if i > 0:
-            simulator.AdvanceTo(time_s)
+            try:
+                simulator.AdvanceTo(time_s)
+            except RuntimeError as error:
+                raise EvaluationError(
+                    f"dynamic simulation diverged at t = {time_s:.3f} s (time step "
+                    f"{time_step_s:.3g} s): {str(error).splitlines()[0]}") from None
         state = plant.GetPositionsAndVelocities(context)
         if not np.all(np.isfinite(state)):
             raise EvaluationError(f"dynamic simulation diverged at t = {time_s:.3f} s "
