@@ -679,3 +679,10 @@ def test_writer_leaves_the_old_file_when_it_fails(tmp_path):
         write_trajectory_csv(path, object())
     assert path.read_text() == "old contents\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
+
+
+def test_windows_line_endings_and_byte_order_mark(tmp_path):
+    path = tmp_path / "excel.csv"
+    path.write_bytes(b"\xef\xbb\xbf# exported\r\ntime_s,rud_deg,fe_deg\r\n0,1,2\r\n0.01,1,x\r\n")
+    # Line 4 is the bad row: the BOM and CRLF must not shift the numbering.
+    load_error(path, "excel.csv row 4 column fe_deg: not a number 'x'")
