@@ -195,9 +195,13 @@ class RationalD2:
         return out
 
     def _parts(self, rud, fe):
+        with np.errstate(invalid="ignore", over="ignore"):  # non-finite input: reported later
+            return self._parts_unchecked(rud, fe)
+
+    def _parts_unchecked(self, rud, fe):
         if rud.ndim == 0:
             # numpy returns scalars (no out= buffers) for 0-d arrays: work in 1-d.
-            numerator, denominator = self._parts(rud.reshape(1), fe.reshape(1))
+            numerator, denominator = self._parts_unchecked(rud.reshape(1), fe.reshape(1))
             return numerator.reshape(()), denominator.reshape(())
         x = rud
         y = fe if self.fe_sign == 1 else np.negative(fe)
@@ -291,7 +295,7 @@ class RationalD2:
             point AND on a grid over the data's bounding box padded by
             ``domain_padding_deg``. Starts: the quadratic polynomial fit (denominator
             1), the iterated linearised fit (Sanathanan-Koerner) and its constrained
-            version; each is polished on the true residuals (scipy least_squares TRF
+            version; each is polished on the true residuals (scipy least_squares (Levenberg-Marquardt)
             when the constraint is inactive, SLSQP with the linear-in-denominator
             inequality constraints when it is active); the lowest feasible SSE wins.
             Deterministic; ``seed`` is recorded but not used.
@@ -392,6 +396,12 @@ class _FitProblem:
         gy = np.linspace(y.min() - pad, y.max() + pad, grid_points) / self.sy
         GU, GV = np.meshgrid(gx, gy)
         self.grid_basis = _monomials(GU.ravel(), GV.ravel())
+        # A finer grid to verify (and, if violated, extend) the constraint set: a
+        # quadratic denominator with large coefficients can dip between coarse nodes.
+        fx = np.linspace(gx[0], gx[-1], 5 * grid_points)
+        fy = np.linspace(gy[0], gy[-1], 5 * grid_points)
+        FU, FV = np.meshgrid(fx, fy)
+        self.check_basis = np.vstack([_monomials(FU.ravel(), FV.ravel()), self.basis])
         self.margin = float(denominator_margin)
         self.n = z.size
         self.total_weight = float(np.sum(w))
@@ -421,8 +431,7 @@ class _FitProblem:
         return float(np.sum(self.residuals(theta) ** 2))
 
     def min_denominator(self, theta):
-        return float(min(np.min(self.denominator(theta)),
-                         np.min(self.denominator(theta, self.grid_basis))))
+        return float(np.min(self.denominator(theta, self.check_basis)))
 
     def polynomial_start(self):
         # Denominator 1: a weighted quadratic polynomial fit, always pole-free.
@@ -454,8 +463,8 @@ class _FitProblem:
 def _polish_least_squares(problem, theta0):
     from scipy.optimize import least_squares
 
-    result = least_squares(problem.residuals, theta0, jac=problem.jacobian, method="trf",
-                           x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=500)
+    result = least_squares(problem.residuals, theta0, jac=problem.jacobian, method="lm",
+                           x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=1000)
     return result.x, int(result.nfev), bool(result.success)
 
 
@@ -465,7 +474,7 @@ def _polish_constrained(problem, theta0):
 
     scale = 1.0 / problem.total_weight
     iterations, converged, theta = 0, False, theta0
-    for _ in range(4):  # active-set rounds: add data rows that ended up violated
+    for _ in range(6):  # active-set rounds: add data/fine-grid rows that ended up violated
         rows = problem.constraint_basis[:, 1:]
         constraint = {"type": "ineq",
                       "fun": lambda t, rows=rows: 1.0 + rows @ t[6:] - problem.margin,
@@ -482,10 +491,12 @@ def _polish_constrained(problem, theta0):
         # stopped at the precision limit of the objective: converged for our purpose.
         converged = bool(result.success or result.status == 8)
         theta = result.x
-        violated = np.flatnonzero(problem.denominator(theta) < problem.margin * (1 - 1e-9))
+        violated = np.flatnonzero(problem.denominator(theta, problem.check_basis)
+                                  < problem.margin * (1 - 1e-9))
         if violated.size == 0:
             break
-        problem.constraint_basis = np.vstack([problem.constraint_basis, problem.basis[violated]])
+        problem.constraint_basis = np.vstack([problem.constraint_basis,
+                                              problem.check_basis[violated]])
     return theta, iterations, converged
 
 
@@ -666,9 +677,9 @@ class TwoRowD2:
     What the geometry gives (equal split, tested in tests/test_d2.py):
 
     * Planar FE: d2_eff(f) = c_rc + s cos(f/2) + (c_eff - c_rc - s) cos f
-      = c_eff + s f^2 / 8 + O(f^4) with c_eff midway: an EVEN function of FE. The
-      centre moves the same way (here distally, by only ~0.7 mm at 30 deg) in flexion
-      and extension, so a two-row rotation mechanism cannot produce the paper's
+      = c_eff + s f^2 / 8 - 7 s f^4 / 384 + ... with c_eff midway: an EVEN function of FE. The
+      centre moves the same way in flexion and extension (here distally, by only
+      0.66 mm at 30 deg), so a two-row rotation mechanism cannot produce the paper's
       monotonic d2-vs-FE relation (Spearman -0.97); on the protocol (10 deg ext ->
       30 deg flex) its Spearman against beta4 is positive.
     * The instantaneous centre of rotation (``centre_path``) is the midpoint of the
@@ -902,17 +913,22 @@ def validate_per_subject(model, subjects):
     iterable of (subject_id, rud, fe, d2) tuples). For each subject: mean and SD of
     the deviation (estimated - observed, mm) and of the percentage error
     |est - obs| / |obs| * 100; then the across-subject mean and SD of those per-subject
-    means (the paper: -0.39 +- 3.14 mm and 8.00 +- 3.27 %). SDs use ddof=1.
+    means (the paper: -0.39 +- 3.14 mm and 8.00 +- 3.27 %), and the same statistics
+    pooled over all samples (``pooled_*``): the paper does not say which SD it
+    reports, and its +-3.14 mm beside residuals spanning -12..10 mm reads more like
+    the pooled one. SDs use ddof=1.
     """
     items = subjects.items() if isinstance(subjects, dict) else (
         (s[0], tuple(s[1:])) for s in subjects)
-    per_subject = {}
+    per_subject, pooled_deviation, pooled_percentage = {}, [], []
     for subject_id, (rud, fe, observed) in items:
         observed = np.asarray(observed, dtype=float).ravel()
         estimated = np.asarray(model(rud, fe), dtype=float).ravel()
         deviation = estimated - observed
         with np.errstate(divide="ignore"):
             percentage = np.abs(deviation) / np.abs(observed) * 100.0
+        pooled_deviation.append(deviation)
+        pooled_percentage.append(percentage)
         per_subject[str(subject_id)] = {
             "n": int(observed.size),
             "deviation_mean_mm": float(np.mean(deviation)),
@@ -922,6 +938,8 @@ def validate_per_subject(model, subjects):
         }
     if not per_subject:
         raise ValueError("validate_per_subject needs at least one subject")
+    pooled_deviation = np.concatenate(pooled_deviation)
+    pooled_percentage = np.concatenate(pooled_percentage)
     means = np.array([s["deviation_mean_mm"] for s in per_subject.values()])
     percentages = np.array([s["percentage_error_mean"] for s in per_subject.values()])
     sd = (lambda v: float(np.std(v, ddof=1)) if v.size > 1 else 0.0)
@@ -929,5 +947,9 @@ def validate_per_subject(model, subjects):
         "per_subject": per_subject,
         "deviation_mean_mm": float(np.mean(means)), "deviation_sd_mm": sd(means),
         "percentage_error_mean": float(np.mean(percentages)), "percentage_error_sd": sd(percentages),
+        "pooled_deviation_mean_mm": float(np.mean(pooled_deviation)),
+        "pooled_deviation_sd_mm": sd(pooled_deviation),
+        "pooled_percentage_error_mean": float(np.mean(pooled_percentage)),
+        "pooled_percentage_error_sd": sd(pooled_percentage),
         "subjects": len(per_subject),
     }
