@@ -30,9 +30,18 @@ class WristMotion:
 
 
 def _rate(values, time_s):
-    # Second-order central differences inside, second-order one-sided at the ends:
-    # the same rule the trajectory stage documents for its angle rates.
-    return np.gradient(values, time_s, edge_order=2) if len(values) > 2 else np.gradient(values, time_s)
+    """Second-order central differences inside, second-order one-sided at the ends.
+
+    On a uniform time base (what the trajectory stage delivers) the spacing is passed
+    as one number, so a constant signal has a rate of exactly zero.
+    """
+    if len(values) < 2:
+        return np.zeros_like(values)
+    steps = np.diff(time_s)
+    spacing = steps.mean()
+    if np.all(np.abs(steps - spacing) <= 1e-9 * spacing):
+        time_s = spacing
+    return np.gradient(values, time_s, edge_order=2 if len(values) > 2 else 1)
 
 
 def wrist_motion(time_s, rud_rad, fe_rad, *, d2_model=None, d2_mm=None) -> WristMotion:

@@ -145,12 +145,20 @@ def choose_time_step(limit_s, requested_s=None):
 
 
 def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
-             initial_base_pose=None, initial_exo_angles_rad=None) -> EvaluationResult:
-    """Dynamic level over the motion's time base; strap loads read at every sample."""
+             initial_base_pose=None, initial_exo_angles_rad=None,
+             check_stability=True) -> EvaluationResult:
+    """Dynamic level over the motion's time base; strap loads read at every sample.
+
+    ``check_stability=False`` lets a requested step above the stability limit through
+    (only to show that divergence is then caught and reported).
+    """
     limit_s = _probe_limit(design=design, mode=mode, settings=settings,
                            exo_centre_mm=exo_centre_mm, motion=motion)
     sample_period_s = float(np.min(np.diff(motion.time_s)))
-    time_step_s = choose_time_step(limit_s, settings.time_step_s)
+    if check_stability or settings.time_step_s is None:
+        time_step_s = choose_time_step(limit_s, settings.time_step_s)
+    else:
+        time_step_s = settings.time_step_s
     # Land on every output sample: an integer number of steps per sample.
     time_step_s = sample_period_s / np.ceil(sample_period_s / time_step_s)
     diagram, system, _ = build_dynamic_diagram(

@@ -185,8 +185,15 @@ def format_metrics(run: StudyRun) -> str:
     return "\n".join(lines)
 
 
+class _OneLineErrorParser(argparse.ArgumentParser):
+    """Usage errors as one line and exit status 2, like every other bad input."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_argument_parser():
-    parser = argparse.ArgumentParser(
+    parser = _OneLineErrorParser(
         prog="python -m misalign.study", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument(
