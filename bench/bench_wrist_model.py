@@ -71,8 +71,12 @@ def main():
     model.check_domain(rud, fe)
     poses = wrist.forward_kinematics(d2_mm, rud, fe, A4_MM)
 
+    # The reused output buffer is how a caller streams poses; a fresh array per call
+    # adds page faults on 128 MB, printed separately.
+    buffer = np.empty_like(poses)
     vector = {
-        "FK 4x4": best_time(lambda: wrist.forward_kinematics(d2_mm, rud, fe, A4_MM)),
+        "FK 4x4": best_time(lambda: wrist.forward_kinematics(d2_mm, rud, fe, A4_MM, out=buffer)),
+        "FK 4x4 (new array)": best_time(lambda: wrist.forward_kinematics(d2_mm, rud, fe, A4_MM)),
         "IK": best_time(lambda: wrist.inverse_kinematics(poses, A4_MM)),
         "d2 + fingertip": best_time(
             lambda: wrist.fingertip_position(model(rud, fe), rud, fe, A4_MM)),
@@ -91,7 +95,8 @@ def main():
         for i in range(n):
             wrist.fingertip_position(model(rud[i], fe[i]), rud[i], fe[i], A4_MM)
 
-    loop = {"FK 4x4": best_time(loop_fk, 1) / n, "IK": best_time(loop_ik, 1) / n,
+    loop_fk_time = best_time(loop_fk, 1) / n
+    loop = {"FK 4x4": loop_fk_time, "FK 4x4 (new array)": loop_fk_time, "IK": best_time(loop_ik, 1) / n,
             "d2 + fingertip": best_time(loop_d2, 1) / n}
 
     plant, fingertip = build_drake_chain(A4_MM)

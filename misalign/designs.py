@@ -51,8 +51,10 @@ class Design:
         """Exo joint angles (N, len(joint_names)) when the device drives the wrist."""
         raise NotImplementedError
 
-    def robot_led_hand_cuff_motion(self, motion, *, centre_mm) -> CuffMotion:
-        """Vectorised closed form of the hand cuff's relative motion, robot-led."""
+    def robot_led_kinematics(self, motion, *, centre_mm, hand_cuff_m, stiffness_n_per_m,
+                             damping_n_s_per_m, mass_properties, gravity_m_s2, out):
+        """Kinematic level's closed form, robot-led: fills ``out`` = (hand displacement,
+        hand force, hand torque about the cuff centre, motor torques, mount force)."""
         raise NotImplementedError
 
 
@@ -88,20 +90,18 @@ class FixedAxisDesign(Design):
     def robot_led_joint_angles(self, rud_rad, fe_rad):
         return np.stack([rud_rad, fe_rad], axis=-1)
 
-    def robot_led_hand_cuff_motion(self, motion, *, centre_mm):
-        c3, s3 = np.cos(motion.rud_rad), np.sin(motion.rud_rad)
-        c4, s4 = np.cos(motion.fe_rad), np.sin(motion.fe_rad)
-        offset_m = (motion.d2_mm - centre_mm) * 1e-3
-        offset_rate_m_s = motion.d2_rate_mm_s * 1e-3
-        rud_rate, fe_rate = motion.rud_rate_rad_s, motion.fe_rate_rad_s
-        direction = np.stack([c3 * c4, -c3 * s4, s3], axis=-1)
-        direction_rate = np.stack([-s3 * c4 * rud_rate - c3 * s4 * fe_rate,
-                                   s3 * s4 * rud_rate - c3 * c4 * fe_rate,
-                                   c3 * rud_rate], axis=-1)
-        return CuffMotion(
-            p_AC_A_m=direction * offset_m[:, None],
-            v_AC_A_m_s=direction_rate * offset_m[:, None] + direction * offset_rate_m_s[:, None])
-
+    def robot_led_kinematics(self, motion, *, centre_mm, hand_cuff_m, stiffness_n_per_m,
+                             damping_n_s_per_m, mass_properties, gravity_m_s2, out):
+        from misalign.kernels import fixed_axis_robot_led
+        (m_base, _), (m_gimbal, com_gimbal), (m_link, com_link) = mass_properties
+        fixed_axis_robot_led(
+            *(np.ascontiguousarray(getattr(motion, name), dtype=float) for name in
+              ("d2_mm", "rud_rad", "fe_rad", "d2_rate_mm_s", "rud_rate_rad_s",
+               "fe_rate_rad_s")),
+            float(centre_mm), float(hand_cuff_m), stiffness_n_per_m, damping_n_s_per_m,
+            float(m_link), np.asarray(com_link, dtype=float), float(m_gimbal),
+            np.asarray(com_gimbal, dtype=float), float(m_base + m_gimbal + m_link),
+            gravity_m_s2, *out)
 
     def exo_kinematics(self, R_0Base, p_0Base_m, angles_rad, *, centre_mm, hand_cuff_mm,
                        forearm_cuff_mm, coms_m):

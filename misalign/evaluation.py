@@ -97,61 +97,35 @@ def _rotation_hand(rud_rad, fe_rad):
     return R
 
 
-def _robot_led_statics(system, motion, hand: StrapLoads, exo_angles_rad):
-    """Exo joint torques the motors must supply, and the load on the rigid forearm mount.
-
-    Statics of the fixed-axis chain (inertia ignored): the strap's reaction on the exo
-    (-f at the strap midpoint Bo, and -t) plus the links' weight, balanced by the
-    motors about each joint axis and by the mount for the rest.
-    """
-    settings = system.settings
-    gravity = np.asarray(settings.gravity_in_forearm_m_s2)
-    centre = np.array([system.exo_centre_mm * 1e-3, 0.0, 0.0])
-    (m_base, com_base), (m_gimbal, com_gimbal), (m_link, com_link) = _exo_mass_properties(system)
-    rud, fe = exo_angles_rad[:, 0], exo_angles_rad[:, 1]
-    R_0Link = _rotation_hand(rud, fe)
-    # Cuff axes are the link's turned by +90 deg about X: cuff Y = link Z, cuff Z = -link Y.
-    R_0Cuff = np.stack([R_0Link[..., 0], R_0Link[..., 2], -R_0Link[..., 1]], axis=-1)
-    hand_cuff = settings.anthropometry.hand_cuff_mm * 1e-3
-    p_Bo = centre + R_0Link[..., 0] * hand_cuff + np.einsum(
-        "nij,nj->ni", R_0Cuff, 0.5 * hand.displacement_m)
-    force_on_exo = -np.einsum("nij,nj->ni", R_0Cuff, hand.force_n)
-    # The pure bushing torque t on the exo is -(torque about Co - moment of f about Co).
-    t_on_exo = -(np.einsum("nij,nj->ni", R_0Cuff, hand.torque_nm)
-                 - _cross(-0.5 * np.einsum("nij,nj->ni", R_0Cuff, hand.displacement_m),
-                          -force_on_exo))
-    p_link_com = centre + np.einsum("nij,j->ni", R_0Link, com_link)
-    R_0Gimbal = _rotation_hand(rud, np.zeros_like(rud))
-    p_gimbal_com = centre + np.einsum("nij,j->ni", R_0Gimbal, com_gimbal)
-    moment_link = (_cross(p_Bo - centre, force_on_exo) + t_on_exo
-                   + _cross(p_link_com - centre, m_link * gravity))
-    moment_gimbal = _cross(p_gimbal_com - centre, m_gimbal * gravity)
-    fe_axis = -R_0Gimbal[..., 1]
-    rud_axis = np.array([0.0, 0.0, 1.0])
-    torque_fe = -np.einsum("ni,ni->n", moment_link, fe_axis)
-    torque_rud = -(moment_link + moment_gimbal) @ rud_axis
-    # Mount load on the forearm = everything the exo carries: strap reaction and weight.
-    mount_force_0 = force_on_exo + (m_base + m_gimbal + m_link) * gravity
-    # Forearm cuff axes are constant: X0, Z0 (palmar), -Y0 (radial).
-    R_0ForearmCuff = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
-    mount_force = mount_force_0 @ R_0ForearmCuff
-    zeros = np.zeros_like(mount_force)
-    forearm = StrapLoads(displacement_m=zeros, force_n=mount_force, torque_nm=zeros.copy())
-    return np.stack([torque_rud, torque_fe], axis=-1), forearm
-
-
 def evaluate_kinematic(system: WristExoPlant, motion: WristMotion, *, damping=True):
-    """Kinematic level (robot-led): vectorised closed form over all samples."""
+    """Kinematic level (robot-led): the design's compiled closed form over all samples.
+
+    Hand strap: the cuffs' relative motion and the bushing law (damping optional: the
+    quasi-static level leaves it out). Motors: statics of the exo chain against the
+    strap's reaction and the links' weight. Forearm: the rigid mount's load.
+    """
     if system.mode != "robot-led":
         raise ValueError("the kinematic level needs mode robot-led (human-led has passive "
                          "degrees of freedom: use quasi-static or dynamic)")
-    cuff = system.design.robot_led_hand_cuff_motion(motion, centre_mm=system.exo_centre_mm)
-    if cuff.R_AC is not None:
-        raise NotImplementedError("rotating robot-led cuffs need the general bushing law")
-    hand = strap_loads_aligned(cuff.p_AC_A_m, cuff.v_AC_A_m_s, system.settings.hand_strap,
-                               damping=damping)
+    settings = system.settings
+    strap = settings.hand_strap
+    damping_constants = (np.asarray(strap.force_damping_n_s_per_m()) if damping
+                         else np.zeros(3))
+    properties = _exo_mass_properties(system)
+    n = motion.samples
+    hand = StrapLoads(np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)))
+    mount_force = np.empty((n, 3))
+    torques = np.empty((n, len(system.exo_joints)))
+    system.design.robot_led_kinematics(
+        motion, centre_mm=system.exo_centre_mm,
+        hand_cuff_m=settings.anthropometry.hand_cuff_mm * 1e-3,
+        stiffness_n_per_m=np.asarray(strap.force_stiffness_n_per_m()),
+        damping_n_s_per_m=damping_constants, mass_properties=properties,
+        gravity_m_s2=np.asarray(settings.gravity_in_forearm_m_s2, dtype=float),
+        out=(hand.displacement_m, hand.force_n, hand.torque_nm, torques, mount_force))
+    zeros = np.zeros((n, 3))
+    forearm = StrapLoads(displacement_m=zeros, force_n=mount_force, torque_nm=zeros)
     exo_angles = system.design.robot_led_joint_angles(motion.rud_rad, motion.fe_rad)
-    torques, forearm = _robot_led_statics(system, motion, hand, exo_angles)
     return EvaluationResult(level="kinematic" if damping else "quasi-static", hand=hand,
                             forearm=forearm, exo_angles_rad=exo_angles,
                             exo_torques_nm=torques, diagnostics={})

@@ -80,7 +80,7 @@ def link_transforms(d2_mm, rud_rad, fe_rad, a4_mm):
     )
 
 
-def forward_kinematics(d2_mm, rud_rad, fe_rad, a4_mm):
+def forward_kinematics(d2_mm, rud_rad, fe_rad, a4_mm, *, out=None):
     """Pose X_05 of the fingertip frame {5} in {0}, eq. (05_trans_1), shape (..., 4, 4).
 
     With theta3 = beta3 - 90 deg the printed matrix becomes, in the anatomical angles
@@ -90,27 +90,39 @@ def forward_kinematics(d2_mm, rud_rad, fe_rad, a4_mm):
         o = [-cos b3 sin b4, -sin b3 sin b4, cos b4]    (Y5, dorsal-to-volar in the hand)
         a = [sin b3, -cos b3, 0]                        (Z5, the FE axis, radial)
         p = [d2, 0, 0] + a4 n
+
+    ``out``: an optional (..., 4, 4) array to fill (reused buffers avoid the page faults
+    of a fresh 128 MB array per million poses). Each entry is computed straight into its
+    slot, which is what makes this run at memory speed.
     """
     d2_mm, rud_rad, fe_rad, a4_mm = np.broadcast_arrays(
         *(np.asarray(v, dtype=float) for v in (d2_mm, rud_rad, fe_rad, a4_mm)))
-    c3, s3 = np.cos(rud_rad), np.sin(rud_rad)
-    c4, s4 = np.cos(fe_rad), np.sin(fe_rad)
-    c3c4 = c3 * c4
-    s3c4 = s3 * c4
-    X = np.empty(d2_mm.shape + (4, 4))
-    X[..., 0, 0] = c3c4
-    X[..., 1, 0] = s3c4
-    X[..., 2, 0] = s4
-    X[..., 0, 1] = -c3 * s4
-    X[..., 1, 1] = -s3 * s4
-    X[..., 2, 1] = c4
-    X[..., 0, 2] = s3
-    X[..., 1, 2] = -c3
-    X[..., 2, 2] = 0.0
-    X[..., 0, 3] = d2_mm + a4_mm * c3c4
-    X[..., 1, 3] = a4_mm * s3c4
-    X[..., 2, 3] = a4_mm * s4
-    X[..., 3, :3] = 0.0
+    shape = d2_mm.shape + (4, 4)
+    if out is None:
+        X = np.zeros(shape)
+    else:
+        if out.shape != shape:
+            raise ValueError(f"out must have shape {shape}, got {out.shape}")
+        X = out
+        X[..., 2, 2] = 0.0
+        X[..., 3, :3] = 0.0
+    c3, s3 = X[..., 1, 2], X[..., 0, 2]
+    np.cos(rud_rad, out=c3)
+    np.sin(rud_rad, out=s3)
+    c4, s4 = X[..., 2, 1], X[..., 2, 0]
+    np.cos(fe_rad, out=c4)
+    np.sin(fe_rad, out=s4)
+    np.multiply(c3, c4, out=X[..., 0, 0])
+    np.multiply(s3, c4, out=X[..., 1, 0])
+    np.multiply(c3, s4, out=X[..., 0, 1])
+    np.negative(X[..., 0, 1], out=X[..., 0, 1])
+    np.multiply(s3, s4, out=X[..., 1, 1])
+    np.negative(X[..., 1, 1], out=X[..., 1, 1])
+    np.negative(c3, out=X[..., 1, 2])
+    np.multiply(X[..., 0, 0], a4_mm, out=X[..., 0, 3])
+    X[..., 0, 3] += d2_mm
+    np.multiply(X[..., 1, 0], a4_mm, out=X[..., 1, 3])
+    np.multiply(s4, a4_mm, out=X[..., 2, 3])
     X[..., 3, 3] = 1.0
     return X
 
