@@ -19,6 +19,16 @@ from __future__ import annotations
 import numpy as np
 
 
+def apply(R, v):
+    """R v for stacks: (N, 3, 3) x (N, 3) -> (N, 3)."""
+    return R[..., :, 0] * v[..., 0, None] + R[..., :, 1] * v[..., 1, None] + R[..., :, 2] * v[..., 2, None]
+
+
+def apply_transpose(R, v):
+    """R^T v for stacks: (N, 3, 3) x (N, 3) -> (N, 3)."""
+    return R[..., 0, :] * v[..., 0, None] + R[..., 1, :] * v[..., 1, None] + R[..., 2, :] * v[..., 2, None]
+
+
 def rotation_from_vector(rotation_vector):
     """Rodrigues: rotation matrices (N, 3, 3) from rotation vectors (N, 3), radians."""
     theta = np.linalg.norm(rotation_vector, axis=-1)
@@ -91,7 +101,7 @@ def bushing_stiffness_wrench(R_AC, p_AC_A, torque_stiffness, force_stiffness):
         s2 / c1 * tau[..., 0] + c2 * tau[..., 1] + s2 * s1 / c1 * tau[..., 2],
         tau[..., 2]], axis=-1)
     R_AB = half_rotation(R_AC)
-    r_B = np.einsum("nji,nj->ni", R_AB, p_AC_A)
+    r_B = apply_transpose(R_AB, p_AC_A)
     f_B = -np.asarray(force_stiffness) * r_B
-    f_A = np.einsum("nij,nj->ni", R_AB, f_B)
+    f_A = apply(R_AB, f_B)
     return f_A, t_A, 0.5 * p_AC_A

@@ -113,8 +113,8 @@ class FixedAxisDesign(Design):
         point_0 (N,3), indices of the bodies it carries) per joint in joint_names order.
         """
         centre = R_0Base[..., :, 0] * (centre_mm * 1e-3) + p_0Base_m
-        R_0Gimbal = np.einsum("nij,njk->nik", R_0Base, _rotation_z(angles_rad[:, 0]))
-        R_0Link = np.einsum("nij,njk->nik", R_0Gimbal, _rotation_y(-angles_rad[:, 1]))
+        R_0Gimbal = np.matmul(R_0Base, _rotation_z(angles_rad[:, 0]))
+        R_0Link = np.matmul(R_0Gimbal, _rotation_y(-angles_rad[:, 1]))
         R_forearm_cuff = np.stack([R_0Base[..., 0], R_0Base[..., 2], -R_0Base[..., 1]], axis=-1)
         p_forearm_cuff = p_0Base_m - R_0Base[..., :, 0] * (forearm_cuff_mm * 1e-3)
         R_hand_cuff = np.stack([R_0Link[..., 0], R_0Link[..., 2], -R_0Link[..., 1]], axis=-1)

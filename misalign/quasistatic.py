@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from misalign.bushing import bushing_stiffness_wrench, rotation_from_vector
+from misalign.bushing import (apply, apply_transpose, bushing_stiffness_wrench,
+                              rotation_from_vector)
 from misalign.evaluation import (EvaluationError, EvaluationResult, StrapLoads,
                                  _exo_mass_properties, _rotation_hand)
 from misalign.motion import WristMotion
@@ -69,8 +70,8 @@ class _Balance:
         for name, strap in self.straps.items():
             R_0A, p_0A = kinematics[name]
             R_0C, p_0C = self.human[name][0][rows], self.human[name][1][rows]
-            R_AC = np.einsum("nji,njk->nik", R_0A, R_0C)
-            p_AC_A = np.einsum("nji,nj->ni", R_0A, p_0C - p_0A)
+            R_AC = np.matmul(np.swapaxes(R_0A, -1, -2), R_0C)
+            p_AC_A = apply_transpose(R_0A, p_0C - p_0A)
             f_A, t_A, p_ABo_A = bushing_stiffness_wrench(
                 R_AC, p_AC_A, strap.torque_stiffness_nm_per_rad(),
                 strap.force_stiffness_n_per_m())
@@ -89,10 +90,10 @@ class _Balance:
             moment[b] = moment[b] + np.cross(kinematics["coms"][b], weight)
         for name, (R_0A, p_0A, p_AC_A, f_A, t_A, p_ABo_A) in straps.items():
             b = kinematics["strap_bodies"][name]
-            on_exo = -np.einsum("nij,nj->ni", R_0A, f_A)
-            point = p_0A + np.einsum("nij,nj->ni", R_0A, p_ABo_A)
+            on_exo = -apply(R_0A, f_A)
+            point = p_0A + apply(R_0A, p_ABo_A)
             force[b] = force[b] + on_exo
-            moment[b] = moment[b] + np.cross(point, on_exo) - np.einsum("nij,nj->ni", R_0A, t_A)
+            moment[b] = moment[b] + np.cross(point, on_exo) - apply(R_0A, t_A)
         total_force = sum(force)
         total_moment = sum(moment)
         residuals = [total_force, total_moment / MOMENT_SCALE_M]
@@ -100,7 +101,7 @@ class _Balance:
             f = sum(force[b] for b in carried)
             m = sum(moment[b] for b in carried)
             about_point = m - np.cross(point, f)
-            residuals.append(np.einsum("ni,ni->n", about_point, axis)[:, None] / MOMENT_SCALE_M)
+            residuals.append(np.sum(about_point * axis, axis=1, keepdims=True) / MOMENT_SCALE_M)
         return np.concatenate(residuals, axis=1)
 
 

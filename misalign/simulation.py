@@ -34,7 +34,7 @@ from misalign.plant import (WristExoPlant, add_wrist_and_exo, configure_context,
 HUMAN_PRISMATIC_GAINS = (1e7, 1e4)
 REVOLUTE_GAINS = (1e5, 1e2)
 # Fraction of the explicit stability limit used when the step is chosen automatically.
-STABILITY_SAFETY = 0.3
+STABILITY_SAFETY = 0.5
 # A strap stretched this far has left the physics the bushing models (divergence).
 DIVERGED_STRETCH_M = 0.05
 
