@@ -10,28 +10,10 @@ the tests, so a new design brings both.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
 R_BodyCuff = RotationMatrix.MakeXRotation(np.pi / 2)
-
-
-@dataclass(frozen=True)
-class CuffMotion:
-    """Motion of a limb cuff frame C relative to the exo cuff frame A, per sample.
-
-    ``p_AC_A_m``: position of Co from Ao expressed in A (N, 3), metres;
-    ``v_AC_A_m_s``: time derivative of those components (N, 3), m/s;
-    ``R_AC``: relative rotation (N, 3, 3), or None when it is the identity;
-    ``w_AC_A_rad_s``: relative angular velocity expressed in A (N, 3), or None for zero.
-    """
-
-    p_AC_A_m: np.ndarray
-    v_AC_A_m_s: np.ndarray
-    R_AC: np.ndarray | None = None
-    w_AC_A_rad_s: np.ndarray | None = None
 
 
 class Design:
@@ -55,6 +37,13 @@ class Design:
                              damping_n_s_per_m, mass_properties, gravity_m_s2, out):
         """Kinematic level's closed form, robot-led: fills ``out`` = (hand displacement,
         hand force, hand torque about the cuff centre, motor torques, mount force)."""
+        raise NotImplementedError
+
+    def human_led_balance(self, motion, *, cuffs, centre_mm, settings, mass_properties,
+                          moment_scale_m, tolerance, max_iterations, step, out):
+        """Quasi-static human-led balance: fills ``out`` = (states (N, 6 + joints),
+        hand and forearm strap rows (N, 3, 3), iterations (N,)); returns the first
+        sample that did not converge or -1."""
         raise NotImplementedError
 
 
@@ -103,43 +92,25 @@ class FixedAxisDesign(Design):
             np.asarray(com_gimbal, dtype=float), float(m_base + m_gimbal + m_link),
             gravity_m_s2, *out)
 
-    def exo_kinematics(self, R_0Base, p_0Base_m, angles_rad, *, centre_mm, hand_cuff_mm,
-                       forearm_cuff_mm, coms_m):
-        """Poses of the exo's cuff frames, its bodies' centres of mass and its joint axes
-        for a floating base (R_0Base (N,3,3), p_0Base_m (N,3)) and joint angles (N,2).
-
-        Returns a dict: ``forearm_cuff`` and ``hand_cuff`` as (R_0A, p_0A), ``coms``
-        (one (N,3) per body in body_names order) and ``joints``, one (axis_0 (N,3),
-        point_0 (N,3), indices of the bodies it carries) per joint in joint_names order.
-        """
-        centre = R_0Base[..., :, 0] * (centre_mm * 1e-3) + p_0Base_m
-        R_0Gimbal = np.matmul(R_0Base, _rotation_z(angles_rad[:, 0]))
-        R_0Link = np.matmul(R_0Gimbal, _rotation_y(-angles_rad[:, 1]))
-        R_forearm_cuff = np.stack([R_0Base[..., 0], R_0Base[..., 2], -R_0Base[..., 1]], axis=-1)
-        p_forearm_cuff = p_0Base_m - R_0Base[..., :, 0] * (forearm_cuff_mm * 1e-3)
-        R_hand_cuff = np.stack([R_0Link[..., 0], R_0Link[..., 2], -R_0Link[..., 1]], axis=-1)
-        p_hand_cuff = centre + R_0Link[..., :, 0] * (hand_cuff_mm * 1e-3)
-        com_base, com_gimbal, com_link = coms_m
-        coms = (p_0Base_m + R_0Base @ com_base, centre + R_0Gimbal @ com_gimbal,
-                centre + R_0Link @ com_link)
-        joints = ((R_0Base[..., :, 2], centre, (1, 2)), (-R_0Gimbal[..., :, 1], centre, (2,)))
-        return {"forearm_cuff": (R_forearm_cuff, p_forearm_cuff),
-                "hand_cuff": (R_hand_cuff, p_hand_cuff), "coms": coms, "joints": joints,
-                "strap_bodies": {"forearm_cuff": 0, "hand_cuff": 2}}
-
-
-def _rotation_z(angle):
-    c, s = np.cos(angle), np.sin(angle)
-    R = np.zeros(angle.shape + (3, 3))
-    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
-    return R
-
-
-def _rotation_y(angle):
-    c, s = np.cos(angle), np.sin(angle)
-    R = np.zeros(angle.shape + (3, 3))
-    R[..., 0, 0], R[..., 0, 2], R[..., 2, 0], R[..., 2, 2], R[..., 1, 1] = c, s, -s, c, 1.0
-    return R
+    def human_led_balance(self, motion, *, cuffs, centre_mm, settings, mass_properties,
+                          moment_scale_m, tolerance, max_iterations, step, out):
+        from misalign.kernels import fixed_axis_human_led_balance
+        anthropometry = settings.anthropometry
+        R_hand, p_hand = cuffs["hand_cuff"]
+        R_forearm, p_forearm = cuffs["forearm_cuff"]
+        return fixed_axis_human_led_balance(
+            np.ascontiguousarray(motion.rud_rad, dtype=float),
+            np.ascontiguousarray(motion.fe_rad, dtype=float), R_hand, p_hand, R_forearm,
+            p_forearm, centre_mm * 1e-3, anthropometry.hand_cuff_mm * 1e-3,
+            anthropometry.forearm_cuff_mm * 1e-3,
+            np.array([m for m, _ in mass_properties]),
+            np.array([c for _, c in mass_properties]),
+            np.asarray(settings.gravity_in_forearm_m_s2, dtype=float),
+            np.asarray(settings.hand_strap.torque_stiffness_nm_per_rad()),
+            np.asarray(settings.hand_strap.force_stiffness_n_per_m()),
+            np.asarray(settings.forearm_strap.torque_stiffness_nm_per_rad()),
+            np.asarray(settings.forearm_strap.force_stiffness_n_per_m()),
+            moment_scale_m, tolerance, max_iterations, step, *out)
 
 
 DESIGNS = {design.name: design for design in (FixedAxisDesign(),)}

@@ -56,24 +56,6 @@ class EvaluationError(RuntimeError):
     """Numerical trouble: a solve that did not converge, a diverging simulation."""
 
 
-def _cross(a, b):
-    return np.cross(a, b)
-
-
-def strap_loads_aligned(p_AC_A_m, v_AC_A_m_s, strap_settings, *, damping=True):
-    """Bushing law for cuffs that do not rotate relative to each other (R_AC = I).
-
-    Drake's LinearBushingRollPitchYaw then reduces to f = -K r - D r_dot in A, applied
-    at the midpoint Bo, so its moment about Co is (-r/2) x f.
-    """
-    k = np.asarray(strap_settings.force_stiffness_n_per_m())
-    force = -k * p_AC_A_m
-    if damping:
-        force = force - np.asarray(strap_settings.force_damping_n_s_per_m()) * v_AC_A_m_s
-    torque = _cross(-0.5 * p_AC_A_m, force)
-    return StrapLoads(displacement_m=p_AC_A_m, force_n=force, torque_nm=torque)
-
-
 def _exo_mass_properties(system: WristExoPlant):
     """(mass_kg, p_BodyCom_m) of each exo body, in the design's body order."""
     plant = system.plant

@@ -8,7 +8,6 @@ from hypothesis import given, settings as hypothesis_settings, strategies as st
 from pydrake.math import RigidTransform, RotationMatrix
 
 from misalign import wrist
-from misalign.bushing import rotation_from_vector
 from misalign.d2 import ConstantD2
 from misalign.designs import design_by_name
 from misalign.evaluation import (EvaluationError, evaluate_kinematic,
@@ -16,6 +15,7 @@ from misalign.evaluation import (EvaluationError, evaluate_kinematic,
 from misalign.motion import WristMotion, wrist_motion
 from misalign.plant import configure_context, set_exo_joints, set_human_joints
 from misalign.protocol import ProtocolSettings, protocol_trajectory
+from misalign.bushing import rotation_from_vector
 from misalign.quasistatic import equilibrium_at_start, solve_quasi_static
 from misalign.simulation import choose_time_step, simulate
 
