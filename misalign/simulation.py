@@ -1,9 +1,13 @@
 """Dynamic level: Drake's Simulator with inertia, gravity and the compliant straps.
 
-The human joints follow the recorded motion through stiff PD control (SAP's implicit PD
-actuators; TAMSI would silently ignore the gains), so the hand moves as recorded
-whatever the straps push. Robot-led, the exo motors track the same angles the same way;
-human-led, the exo has no motors and is dragged through its straps.
+The human wrist follows the recording exactly, whatever the straps push: its bodies are
+made very heavy in the simulated plant (``HUMAN_MASS_SCALE``) and driven by an
+inverse-dynamics controller with the recording's accelerations as feedforward, so a
+10 N strap force moves them by well under a micrometre. (Implicit PD through SAP would
+do the same but costs a full SAP solve per step; this keeps a human-led step free of
+constraints.) Robot-led, the exo's motors track the same angles through SAP's implicit
+PD actuators (TAMSI would silently ignore the gains); human-led, the exo has no motors
+and is dragged through its straps.
 
 SAP treats bushings explicitly: a light body on a stiff strap is only stable for a time
 step below 2/omega_max, omega_max being the highest natural frequency of the
@@ -16,58 +20,115 @@ past any physical amount is reported as diverged, never returned.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.multibody.plant import (AddMultibodyPlant, MultibodyPlantConfig)
-from pydrake.multibody.tree import MultibodyForces, PdControllerGains
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import MultibodyForces, PdControllerGains, SpatialInertia
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import TrajectorySource
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from misalign.evaluation import (EvaluationError, EvaluationResult, StrapLoads,
                                  _spatial_force_in_A)
 from misalign.motion import WristMotion
-from misalign.plant import (WristExoPlant, add_wrist_and_exo, configure_context,
-                            set_exo_joints, set_human_joints)
+from misalign.plant import (HUMAN_MODEL_URL, WristExoPlant, add_wrist_and_exo,
+                            configure_context, make_parser, set_exo_joints,
+                            set_human_joints)
 
-# Stiff enough that strap loads of ~10 N move the prescribed joints by ~1 um / 10 urad,
-# far below the millimetres being measured; SAP's implicit PD keeps them stable.
-HUMAN_PRISMATIC_GAINS = (1e7, 1e4)
-REVOLUTE_GAINS = (1e5, 1e2)
+# The prescribed human's bodies weigh this many times their real mass in the dynamic
+# plant; with the controller's 1e4 s^-2 position gain a 10 N strap force then deflects
+# the 0.45 kg hand by 10 / (0.45e4 * 1e4) m = 0.2 um.
+HUMAN_MASS_SCALE = 1e4
+# Inverse-dynamics gains (per unit inertia): a critically damped 100 rad/s loop, far
+# inside the explicit limit (omega dt < 2) at millisecond steps.
+HUMAN_POSITION_GAIN = 1e4
+HUMAN_VELOCITY_GAIN = 200.0
+# Robot-led exo motors, SAP implicit PD: ~10 urad under 1 N m.
+EXO_MOTOR_GAINS = (1e5, 1e2)
 # Fraction of the explicit stability limit used when the step is chosen automatically.
 STABILITY_SAFETY = 0.5
 # A strap stretched this far has left the physics the bushing models (divergence).
 DIVERGED_STRETCH_M = 0.05
 
 
+def _scale_human_masses(plant, human, context):
+    for index in plant.GetBodyIndices(human):
+        body = plant.get_body(index)
+        inertia = body.CalcSpatialInertiaInBodyFrame(context)
+        body.SetSpatialInertiaInBodyFrame(context, SpatialInertia(
+            mass=inertia.get_mass() * HUMAN_MASS_SCALE, p_PScm_E=inertia.get_com(),
+            G_SP_E=inertia.get_unit_inertia()))
+
+
+def _human_controller_plant(gravity_m_s2):
+    """The human chain alone, forearm welded: the inverse-dynamics model. Its gravity
+    must be the simulated one: on the heavy bodies a wrong direction is a big force."""
+    plant = MultibodyPlant(0.0)
+    (human,) = make_parser(plant).AddModels(url=HUMAN_MODEL_URL)
+    plant.WeldFrames(plant.world_frame(), plant.GetBodyByName("forearm", human).body_frame())
+    plant.mutable_gravity_field().set_gravity_vector(np.asarray(gravity_m_s2, dtype=float))
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    _scale_human_masses(plant, human, context)
+    return plant, context
+
+
+def _hermite(time_s, positions, rates):
+    return PiecewisePolynomial.CubicHermite(time_s, positions, rates)
+
+
 def build_dynamic_diagram(*, design, mode, settings, exo_centre_mm, time_step_s, motion):
-    """Diagram of the plant with PD-driven joints fed by the motion's desired states."""
+    """Diagram of the plant, the human's inverse-dynamics drive, the exo's motors
+    (robot-led) and a log of the plant state at every sample time."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=time_step_s, discrete_contact_approximation="sap"),
         builder)
     system = add_wrist_and_exo(plant, design=design, mode=mode, settings=settings,
                                exo_centre_mm=exo_centre_mm)
-    for index in plant.GetJointActuatorIndices():
-        actuator = plant.get_joint_actuator(index)
-        gains = (HUMAN_PRISMATIC_GAINS if actuator.joint().name() == "d2"
-                 else REVOLUTE_GAINS)
-        actuator.set_controller_gains(PdControllerGains(p=gains[0], d=gains[1]))
     time_s = motion.time_s
-    human_desired = np.vstack([motion.d2_mm * 1e-3, motion.rud_rad, motion.fe_rad,
-                               motion.d2_rate_mm_s * 1e-3, motion.rud_rate_rad_s,
-                               motion.fe_rate_rad_s])
-    source = builder.AddSystem(TrajectorySource(
-        PiecewisePolynomial.FirstOrderHold(time_s, human_desired)))
-    builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(system.human))
+    human_path = _hermite(
+        time_s, np.vstack([motion.d2_mm * 1e-3, motion.rud_rad, motion.fe_rad]),
+        np.vstack([motion.d2_rate_mm_s * 1e-3, motion.rud_rate_rad_s, motion.fe_rate_rad_s]))
+    desired_state = builder.AddSystem(TrajectorySource(human_path, output_derivative_order=1))
+    desired_acceleration = builder.AddSystem(TrajectorySource(human_path.derivative(2)))
+    controller_plant, controller_context = _human_controller_plant(
+        settings.gravity_in_forearm_m_s2)
+    controller = builder.AddSystem(InverseDynamicsController(
+        controller_plant, kp=np.full(3, HUMAN_POSITION_GAIN), ki=np.zeros(3),
+        kd=np.full(3, HUMAN_VELOCITY_GAIN), has_reference_acceleration=True,
+        plant_context=controller_context))
+    builder.Connect(plant.get_state_output_port(system.human),
+                    controller.get_input_port_estimated_state())
+    builder.Connect(desired_state.get_output_port(), controller.get_input_port_desired_state())
+    builder.Connect(desired_acceleration.get_output_port(),
+                    controller.get_input_port_desired_acceleration())
+    builder.Connect(controller.get_output_port_control(),
+                    plant.get_actuation_input_port(system.human))
     if mode == "robot-led":
+        for joint in system.exo_joints:
+            for index in plant.GetJointActuatorIndices(system.exo):
+                actuator = plant.get_joint_actuator(index)
+                if actuator.joint().index() == joint.index():
+                    actuator.set_controller_gains(PdControllerGains(p=EXO_MOTOR_GAINS[0],
+                                                                    d=EXO_MOTOR_GAINS[1]))
         angles = design.robot_led_joint_angles(motion.rud_rad, motion.fe_rad)
         rates = design.robot_led_joint_angles(motion.rud_rate_rad_s, motion.fe_rate_rad_s)
+        # SAP's implicit PD pulls the state at the end of a step towards the desired
+        # state read at its start: feed the motors the reference one step ahead, or the
+        # exo lags the (feedforward-driven) hand by a step, v dt ~ 1.6 mrad here.
         exo_source = builder.AddSystem(TrajectorySource(
-            PiecewisePolynomial.FirstOrderHold(time_s, np.vstack([angles.T, rates.T]))))
+            _hermite(time_s - time_step_s, angles.T, rates.T), output_derivative_order=1))
         builder.Connect(exo_source.get_output_port(),
                         plant.get_desired_state_input_port(system.exo))
+    sample_period_s = float(time_s[1] - time_s[0])
+    state_log = LogVectorOutput(plant.get_state_output_port(), builder, sample_period_s)
+    actuation_log = None
+    if mode == "robot-led":
+        actuation_log = LogVectorOutput(plant.get_net_actuation_output_port(system.exo),
+                                        builder, sample_period_s)
     diagram = builder.Build()
-    return diagram, system, scene_graph
+    return diagram, system, scene_graph, state_log, actuation_log
 
 
 def strap_stability_limit_s(system: WristExoPlant, plant_context) -> float:
@@ -78,7 +139,7 @@ def strap_stability_limit_s(system: WristExoPlant, plant_context) -> float:
     M^-1 K restricted to the degrees of freedom the straps act on.
     """
     plant = system.plant
-    context = plant_context.Clone() if hasattr(plant_context, "Clone") else plant_context
+    context = plant_context
     q0 = plant.GetPositions(context).copy()
     v_zero = np.zeros(plant.num_velocities())
     plant.SetVelocities(context, v_zero)
@@ -110,12 +171,12 @@ def strap_stability_limit_s(system: WristExoPlant, plant_context) -> float:
 
 
 def _probe_limit(*, design, mode, settings, exo_centre_mm, motion):
-    from pydrake.multibody.plant import MultibodyPlant
     plant = MultibodyPlant(0.0)
     system = add_wrist_and_exo(plant, design=design, mode=mode, settings=settings,
                                exo_centre_mm=exo_centre_mm)
     context = plant.CreateDefaultContext()
     configure_context(system, context)
+    _scale_human_masses(plant, system.human, context)
     _set_initial_state(system, context, motion)
     return strap_stability_limit_s(system, context)
 
@@ -144,24 +205,61 @@ def choose_time_step(limit_s, requested_s=None):
     return STABILITY_SAFETY * limit_s
 
 
+def _strap_loads_from_states(system, states, time_s, time_step_s):
+    """Drake's strap loads at every logged state; divergence reported by time."""
+    plant = system.plant
+    context = plant.CreateDefaultContext()
+    configure_context(system, context)
+    straps = [(system.hand_strap, system.frame("exo_hand_cuff"), system.frame("human_hand_cuff"))]
+    if system.forearm_strap is not None:
+        straps.append((system.forearm_strap, system.frame("exo_forearm_cuff"),
+                       system.frame("human_forearm_cuff")))
+    n = states.shape[1]
+    loads = [[np.zeros((n, 3)) for _ in range(3)] for _ in straps]
+    exo_angles = np.zeros((n, len(system.exo_joints)))
+    for i in range(n):
+        if not np.all(np.isfinite(states[:, i])):
+            raise EvaluationError(f"dynamic simulation diverged at t = {time_s[i]:.3f} s "
+                                  f"(non-finite state; time step {time_step_s:.3g} s)")
+        plant.SetPositionsAndVelocities(context, states[:, i])
+        for k, (bushing, frame_A, frame_C) in enumerate(straps):
+            p = plant.CalcRelativeTransform(context, frame_A, frame_C).translation()
+            if np.linalg.norm(p) > DIVERGED_STRETCH_M:
+                raise EvaluationError(
+                    f"dynamic simulation diverged at t = {time_s[i]:.3f} s: strap stretched "
+                    f"{1e3 * np.linalg.norm(p):.0f} mm (time step {time_step_s:.3g} s)")
+            loads[k][0][i] = p
+            loads[k][1][i], loads[k][2][i] = _spatial_force_in_A(system, context, bushing,
+                                                                 frame_A, frame_C)
+        for j, joint in enumerate(system.exo_joints):
+            exo_angles[i, j] = joint.get_angle(context)
+    hand = StrapLoads(*loads[0])
+    if len(loads) > 1:
+        forearm = StrapLoads(*loads[1])
+    else:
+        zeros = np.zeros((n, 3))
+        forearm = StrapLoads(zeros, zeros, zeros)
+    return hand, forearm, exo_angles
+
+
 def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
              initial_base_pose=None, initial_exo_angles_rad=None,
              check_stability=True) -> EvaluationResult:
-    """Dynamic level over the motion's time base; strap loads read at every sample.
+    """Dynamic level over the motion's (uniform) time base; loads at every sample.
 
     ``check_stability=False`` lets a requested step above the stability limit through
     (only to show that divergence is then caught and reported).
     """
     limit_s = _probe_limit(design=design, mode=mode, settings=settings,
                            exo_centre_mm=exo_centre_mm, motion=motion)
-    sample_period_s = float(np.min(np.diff(motion.time_s)))
+    sample_period_s = float(motion.time_s[1] - motion.time_s[0])
     if check_stability or settings.time_step_s is None:
         time_step_s = choose_time_step(limit_s, settings.time_step_s)
     else:
         time_step_s = settings.time_step_s
     # Land on every output sample: an integer number of steps per sample.
-    time_step_s = sample_period_s / np.ceil(sample_period_s / time_step_s)
-    diagram, system, _ = build_dynamic_diagram(
+    time_step_s = sample_period_s / np.ceil(sample_period_s / time_step_s - 1e-9)
+    diagram, system, _, state_log, actuation_log = build_dynamic_diagram(
         design=design, mode=mode, settings=settings, exo_centre_mm=exo_centre_mm,
         time_step_s=time_step_s, motion=motion)
     plant = system.plant
@@ -169,50 +267,28 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
     root_context = simulator.get_mutable_context()
     context = plant.GetMyMutableContextFromRoot(root_context)
     configure_context(system, context)
+    _scale_human_masses(plant, system.human, context)
     _set_initial_state(system, context, motion, initial_base_pose, initial_exo_angles_rad)
     simulator.Initialize()
-
-    straps = [(system.hand_strap, system.frame("exo_hand_cuff"), system.frame("human_hand_cuff"))]
-    if system.forearm_strap is not None:
-        straps.append((system.forearm_strap, system.frame("exo_forearm_cuff"),
-                       system.frame("human_forearm_cuff")))
-    n = motion.samples
-    loads = [[np.zeros((n, 3)) for _ in range(3)] for _ in straps]
-    exo_angles = np.zeros((n, len(system.exo_joints)))
-    exo_torques = np.zeros((n, len(system.exo_joints)))
-    for i, time_s in enumerate(motion.time_s):
-        if i > 0:
-            try:
-                simulator.AdvanceTo(time_s)
-            except RuntimeError as error:
-                raise EvaluationError(
-                    f"dynamic simulation diverged at t = {time_s:.3f} s (time step "
-                    f"{time_step_s:.3g} s): {str(error).splitlines()[0]}") from None
-        state = plant.GetPositionsAndVelocities(context)
-        if not np.all(np.isfinite(state)):
-            raise EvaluationError(f"dynamic simulation diverged at t = {time_s:.3f} s "
-                                  f"(non-finite state; time step {time_step_s:.3g} s)")
-        for k, (bushing, frame_A, frame_C) in enumerate(straps):
-            p = plant.CalcRelativeTransform(context, frame_A, frame_C).translation()
-            if np.linalg.norm(p) > DIVERGED_STRETCH_M:
-                raise EvaluationError(
-                    f"dynamic simulation diverged at t = {time_s:.3f} s: strap stretched "
-                    f"{1e3 * np.linalg.norm(p):.0f} mm (time step {time_step_s:.3g} s)")
-            loads[k][0][i] = p
-            loads[k][1][i], loads[k][2][i] = _spatial_force_in_A(system, context, bushing,
-                                                                 frame_A, frame_C)
-        for j, joint in enumerate(system.exo_joints):
-            exo_angles[i, j] = joint.get_angle(context)
-        if mode == "robot-led":
-            exo_torques[i] = plant.get_net_actuation_output_port(system.exo).Eval(context)
-    hand = StrapLoads(*loads[0])
-    if len(loads) > 1:
-        forearm = StrapLoads(*loads[1])
-    else:
-        zeros = np.zeros((n, 3))
-        forearm = StrapLoads(zeros, zeros, zeros)
+    end_s = float(motion.time_s[-1])
+    try:
+        simulator.AdvanceTo(end_s)
+    except RuntimeError as error:
+        raise EvaluationError(
+            f"dynamic simulation diverged before t = {root_context.get_time():.3f} s "
+            f"(time step {time_step_s:.3g} s): {str(error).splitlines()[0]}") from None
+    log = state_log.FindLog(root_context)
+    states = log.data()
+    if states.shape[1] != motion.samples:
+        raise EvaluationError(f"dynamic simulation logged {states.shape[1]} states for "
+                              f"{motion.samples} samples")
+    hand, forearm, exo_angles = _strap_loads_from_states(system, states, motion.time_s,
+                                                         time_step_s)
+    exo_torques = np.zeros_like(exo_angles)
+    if actuation_log is not None:
+        exo_torques = actuation_log.FindLog(root_context).data().T.copy()
     return EvaluationResult(level="dynamic", hand=hand, forearm=forearm,
                             exo_angles_rad=exo_angles, exo_torques_nm=exo_torques,
                             diagnostics={"time_step_s": time_step_s,
                                          "stability_limit_s": limit_s,
-                                         "steps": int(round(motion.time_s[-1] / time_step_s))})
+                                         "steps": int(round(end_s / time_step_s))})
