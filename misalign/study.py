@@ -37,6 +37,15 @@ from misalign.trajectory import (Trajectory, TrajectoryError, default_trajectory
                                  load_trajectory)
 
 
+# What the user must know when a study runs on the paper's printed regression.
+PAPER_READING_NOTES = {
+    "published-extension-positive":
+        "d2 model: Yu & Xu's eq. (fit_d) read with FE extension-positive; as printed "
+        "(flexion-positive, Table I) it has a pole inside the protocol range and rises "
+        "with flexion, against the paper's own text (see README)",
+}
+
+
 class StudyError(ValueError):
     """Bad input to a study; the message is one line naming the file, row or field."""
 
@@ -136,6 +145,8 @@ def run_study(settings: StudySettings, report=None) -> StudyRun:
     except TrajectoryError as error:
         raise StudyError(str(error)) from None
     motion, centre_mm, d2_name = prepare_motion(settings, trajectory)
+    if report is not None and settings.d2_model in PAPER_READING_NOTES:
+        report(PAPER_READING_NOTES[settings.d2_model])
     result = evaluate(settings, motion, centre_mm)
     metrics = study_metrics(motion, result, settings, centre_mm)
     return StudyRun(settings=settings, trajectory=trajectory, motion=motion,
