@@ -92,19 +92,22 @@ def add_wrist_and_exo(plant: MultibodyPlant, *, design: Design, mode: str,
     human_joints = tuple(plant.GetJointByName(name, human) for name in HUMAN_JOINT_NAMES)
     exo_joints = tuple(plant.GetJointByName(name, exo) for name in design.joint_names)
 
+    rotor_inertia = settings.exo.joint_rotor_inertia_kg_m2
     if mode == "robot-led":
         plant.WeldFrames(forearm.body_frame(), exo_base.body_frame())
     else:
-        # Passive joints: no motors, only the losses the settings give.
         for joint in exo_joints:
-            plant.RemoveJointActuator(plant.get_joint_actuator(_actuator_index(plant, joint)))
             joint.set_default_damping(settings.exo.joint_damping_nm_s_per_rad)
-    if mode == "robot-led" and settings.exo.joint_rotor_inertia_kg_m2 > 0:
+            if rotor_inertia == 0.0:
+                # Passive joints: no motors at all.
+                plant.RemoveJointActuator(plant.get_joint_actuator(_actuator_index(plant, joint)))
+    if rotor_inertia > 0.0:
+        # A geared motor left in the device: its reflected inertia stays, and human-led
+        # it is back-driven with no command (zero actuation, see misalign.simulation).
         for joint in exo_joints:
             actuator = plant.get_joint_actuator(_actuator_index(plant, joint))
-            actuator.set_default_rotor_inertia(settings.exo.joint_rotor_inertia_kg_m2)
+            actuator.set_default_rotor_inertia(rotor_inertia)
             actuator.set_default_gear_ratio(1.0)
-
     frames = {
         "human_hand_cuff": plant.GetFrameByName("hand_cuff", human),
         "human_forearm_cuff": plant.GetFrameByName("forearm_cuff", human),

@@ -25,7 +25,7 @@ from pydrake.multibody.tree import MultibodyForces, PdControllerGains, SpatialIn
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from misalign.evaluation import (EvaluationError, EvaluationResult, StrapLoads,
@@ -121,6 +121,10 @@ def build_dynamic_diagram(*, design, mode, settings, exo_centre_mm, time_step_s,
             _hermite(time_s - time_step_s, angles.T, rates.T), output_derivative_order=1))
         builder.Connect(exo_source.get_output_port(),
                         plant.get_desired_state_input_port(system.exo))
+    elif plant.num_actuated_dofs(system.exo) > 0:
+        # Human-led with motors left in (rotor inertia): back-driven, no command.
+        idle = builder.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuated_dofs(system.exo))))
+        builder.Connect(idle.get_output_port(), plant.get_actuation_input_port(system.exo))
     sample_period_s = float(time_s[1] - time_s[0])
     state_log = LogVectorOutput(plant.get_state_output_port(), builder, sample_period_s)
     actuation_log = None
