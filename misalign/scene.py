@@ -1,0 +1,160 @@
+"""A thin adapter from Drake's SceneGraph to a viser scene.
+
+The shapes drawn are the models' own illustration geometry: every SDF ``<visual>``
+registered with SceneGraph (role kIllustration) becomes a viser primitive under one
+viser frame per body, placed at its pose in the body frame and coloured from its
+``("phong", "diffuse")`` property. A frame update then only moves the body frames.
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    system = add_wrist_and_exo(plant, ...)
+    scene = DrakeScene(server.scene, plant, scene_graph, root="/model")
+    scene.update(plant_context)          # all body frames, one pose message each
+
+Units are Drake's: metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Role, Sphere
+
+
+def rgb255(rgba):
+    """(r, g, b) ints 0-255 from a Drake Rgba or a 3/4-sequence of floats 0-1."""
+    if hasattr(rgba, "r"):
+        values = (rgba.r(), rgba.g(), rgba.b())
+    else:
+        values = tuple(rgba)[:3]
+    return tuple(int(round(255 * min(max(float(v), 0.0), 1.0))) for v in values)
+
+
+def wxyz_of(rotation_matrix) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of a Drake RotationMatrix."""
+    q = rotation_matrix.ToQuaternion()
+    return np.array([q.w(), q.x(), q.y(), q.z()])
+
+
+@dataclass
+class BodyNode:
+    """One body's viser frame and the shapes drawn under it."""
+
+    body: object
+    frame: object
+    shapes: list = field(default_factory=list)
+    model_instance_name: str = ""
+
+    @property
+    def name(self):
+        return self.body.name()
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "_-" else "_" for c in name)
+
+
+class DrakeScene:
+    """The illustration geometry of a finalized plant, mirrored into a viser scene."""
+
+    DEFAULT_RGB = (0.7, 0.7, 0.7)
+
+    def __init__(self, viser_scene, plant, scene_graph, *, root="/model",
+                 opacity_by_model=None):
+        """``opacity_by_model``: {model instance name: opacity} (e.g. see-through skin)."""
+        self.plant = plant
+        self.root = root
+        self.nodes: dict[str, BodyNode] = {}
+        opacity_by_model = opacity_by_model or {}
+        inspector = scene_graph.model_inspector()
+        by_body: dict[int, list] = {}
+        for geometry_id in inspector.GetAllGeometryIds(Role.kIllustration):
+            body = plant.GetBodyFromFrameId(inspector.GetFrameId(geometry_id))
+            if body is None:
+                continue
+            by_body.setdefault(int(body.index()), []).append(geometry_id)
+        for body_index in sorted(by_body):
+            body = plant.get_body(_body_index(body_index))
+            model = plant.GetModelInstanceName(body.model_instance())
+            path = f"{root}/{_safe(model)}/{_safe(body.name())}"
+            frame = viser_scene.add_frame(path, show_axes=False)
+            node = BodyNode(body=body, frame=frame, model_instance_name=model)
+            for geometry_id in by_body[body_index]:
+                handle = self._add_shape(viser_scene, path, inspector, geometry_id,
+                                         opacity_by_model.get(model))
+                if handle is not None:
+                    node.shapes.append(handle)
+            self.nodes[f"{model}/{body.name()}"] = node
+
+    def _add_shape(self, viser_scene, path, inspector, geometry_id, opacity):
+        shape = inspector.GetShape(geometry_id)
+        X_BG = inspector.GetPoseInFrame(geometry_id)
+        properties = inspector.GetIllustrationProperties(geometry_id)
+        diffuse = self.DEFAULT_RGB
+        if properties is not None and properties.HasProperty("phong", "diffuse"):
+            diffuse = properties.GetProperty("phong", "diffuse")
+        color = rgb255(diffuse)
+        name = f"{path}/{_safe(inspector.GetName(geometry_id))}"
+        pose = dict(wxyz=wxyz_of(X_BG.rotation()), position=X_BG.translation())
+        common = dict(color=color, opacity=opacity, **pose)
+        if isinstance(shape, Box):
+            return viser_scene.add_box(name, dimensions=(shape.width(), shape.depth(),
+                                                         shape.height()), **common)
+        if isinstance(shape, Cylinder):
+            return viser_scene.add_cylinder(name, radius=shape.radius(),
+                                            height=shape.length(), **common)
+        if isinstance(shape, Sphere):
+            return viser_scene.add_icosphere(name, radius=shape.radius(), **common)
+        if isinstance(shape, Ellipsoid):
+            return viser_scene.add_icosphere(name, radius=1.0,
+                                             scale=(shape.a(), shape.b(), shape.c()),
+                                             **common)
+        if isinstance(shape, Capsule):
+            # A cylinder with sphere caps.
+            half = shape.length() / 2
+            viser_scene.add_icosphere(name + "_cap0", radius=shape.radius(), color=color,
+                                      opacity=opacity,
+                                      position=X_BG.multiply([0, 0, half]))
+            viser_scene.add_icosphere(name + "_cap1", radius=shape.radius(), color=color,
+                                      opacity=opacity,
+                                      position=X_BG.multiply([0, 0, -half]))
+            return viser_scene.add_cylinder(name, radius=shape.radius(),
+                                            height=shape.length(), **common)
+        # Meshes and anything else: not in our models; say so rather than guess.
+        raise NotImplementedError(f"scene adapter: shape {type(shape).__name__} of "
+                                  f"{inspector.GetName(geometry_id)} is not supported")
+
+    def node(self, model_instance_name, body_name) -> BodyNode:
+        return self.nodes[f"{model_instance_name}/{body_name}"]
+
+    def set_visible(self, model_instance_name, visible: bool):
+        """Show or hide every body of one model instance."""
+        for node in self.nodes.values():
+            if node.model_instance_name == model_instance_name:
+                node.frame.visible = visible
+
+    def poses(self, plant_context):
+        """{key: (wxyz, position)} of every drawn body in the world, from a context."""
+        out = {}
+        for key, node in self.nodes.items():
+            X_WB = self.plant.EvalBodyPoseInWorld(plant_context, node.body)
+            out[key] = (wxyz_of(X_WB.rotation()), X_WB.translation())
+        return out
+
+    def update(self, plant_context):
+        """Move every body frame to its pose in ``plant_context``."""
+        for key, (wxyz, position) in self.poses(plant_context).items():
+            frame = self.nodes[key].frame
+            frame.wxyz = wxyz
+            frame.position = position
+
+    def remove(self):
+        for node in self.nodes.values():
+            node.frame.remove()
+        self.nodes.clear()
+
+
+def _body_index(index: int):
+    from pydrake.multibody.tree import BodyIndex
+    return BodyIndex(index)
