@@ -291,8 +291,21 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
     exo_torques = np.zeros_like(exo_angles)
     if actuation_log is not None:
         exo_torques = actuation_log.FindLog(root_context).data().T.copy()
+    diagnostics = {"time_step_s": time_step_s, "stability_limit_s": limit_s,
+                   "steps": int(round(end_s / time_step_s))}
+    if mode == "human-led":
+        diagnostics.update(_base_poses(system, states))
     return EvaluationResult(level="dynamic", hand=hand, forearm=forearm,
                             exo_angles_rad=exo_angles, exo_torques_nm=exo_torques,
-                            diagnostics={"time_step_s": time_step_s,
-                                         "stability_limit_s": limit_s,
-                                         "steps": int(round(end_s / time_step_s))})
+                            diagnostics=diagnostics)
+
+
+def _base_poses(system, states):
+    """The floating exo base's pose per sample, as the quasi-static level reports it."""
+    from scipy.spatial.transform import Rotation
+    base = system.plant.GetBodyByName(system.design.base_body, system.exo)
+    start = base.floating_positions_start()
+    wxyz = states[start:start + 4].T
+    translation = states[start + 4:start + 7].T.copy()
+    rotation_vector = Rotation.from_quat(wxyz[:, [1, 2, 3, 0]]).as_rotvec()
+    return {"base_rotation_vector_rad": rotation_vector, "base_translation_m": translation}

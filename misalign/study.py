@@ -278,7 +278,8 @@ def settings_from_arguments(arguments) -> StudySettings:
 
 
 def main(argv=None):
-    parser = build_argument_parser()
+    from misalign.view import add_view_arguments, handle_view_arguments
+    parser = add_view_arguments(build_argument_parser())
     arguments = parser.parse_args(argv)
 
     def fail(message):
@@ -299,6 +300,7 @@ def main(argv=None):
     write_study(run, out_dir)
     print(format_metrics(run))
     print(f"wrote {Path(out_dir) / 'timeseries.csv'}, summary.json, strap_loads.png")
+    handle_view_arguments(arguments, run, out_dir)
     return 0
 
 
