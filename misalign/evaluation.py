@@ -113,11 +113,11 @@ def evaluate_kinematic(system: WristExoPlant, motion: WristMotion, *, damping=Tr
                             exo_torques_nm=torques, diagnostics={})
 
 
-def _spatial_force_in_A(system, context, bushing, frame_A, frame_C):
+def _spatial_force_in_A(system, context, bushing, frame_A, frame_C, R_AC=None):
     """Bushing force/torque on C, about Co, in A's axes. Drake 1.51 returns it in C."""
-    plant = system.plant
     F_C_C = bushing.CalcBushingSpatialForceOnFrameC(context)
-    R_AC = plant.CalcRelativeRotationMatrix(context, frame_A, frame_C).matrix()
+    if R_AC is None:
+        R_AC = system.plant.CalcRelativeRotationMatrix(context, frame_A, frame_C).matrix()
     return R_AC @ F_C_C.translational(), R_AC @ F_C_C.rotational()
 
 

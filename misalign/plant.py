@@ -162,11 +162,16 @@ def configure_context(system: WristExoPlant, context):
     system.design.configure_context(plant, system.exo, context,
                                     centre_mm=system.exo_centre_mm,
                                     hand_cuff_mm=anthropometry.hand_cuff_mm)
-    exo = system.settings.exo
-    for body_name, mass_kg in zip(system.design.body_names,
-                                  (exo.base_mass_kg, exo.gimbal_mass_kg,
-                                   exo.hand_link_mass_kg)):
-        _scale_mass(plant.GetBodyByName(body_name, system.exo), context, mass_kg)
+    set_exo_masses(plant, system.exo, context, system.design, system.settings)
+
+
+def set_exo_masses(plant, exo, context, design, settings: StudySettings):
+    """The exo bodies' masses from the settings (inertia scaled with the mass)."""
+    masses = settings.exo
+    for body_name, mass_kg in zip(design.body_names,
+                                  (masses.base_mass_kg, masses.gimbal_mass_kg,
+                                   masses.hand_link_mass_kg)):
+        _scale_mass(plant.GetBodyByName(body_name, exo), context, mass_kg)
 
 
 def set_human_joints(system: WristExoPlant, context, d2_mm, rud_rad, fe_rad,

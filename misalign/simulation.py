@@ -3,17 +3,19 @@
 The human wrist follows the recording exactly, whatever the straps push: its bodies are
 made very heavy in the simulated plant (``HUMAN_MASS_SCALE``) and driven by an
 inverse-dynamics controller with the recording's accelerations as feedforward, so a
-10 N strap force moves them by well under a micrometre. (Implicit PD through SAP would
-do the same but costs a full SAP solve per step; this keeps a human-led step free of
-constraints.) Robot-led, the exo's motors track the same angles through SAP's implicit
-PD actuators (TAMSI would silently ignore the gains); human-led, the exo has no motors
-and is dragged through its straps.
+10 N strap force moves them by well under a micrometre. (SAP's implicit PD would do the
+same but costs a full SAP solve per step, and TAMSI silently ignores PD gains; this
+keeps every step free of constraints.) Robot-led, the exo's position-controlled motors
+are modelled the same way, as a rigidly prescribed motion, and their torques come
+afterwards from Drake's inverse dynamics of the plant with its true masses, straps and
+gravity. Human-led, the exo has no motors and is dragged through its straps.
 
 SAP treats bushings explicitly: a light body on a stiff strap is only stable for a time
 step below 2/omega_max, omega_max being the highest natural frequency of the
 strap-and-link system. ``strap_stability_limit_s`` computes it from Drake's mass matrix
-and a finite-difference strap stiffness; the step is chosen below it, a requested step
-above it is refused, and a run whose state stops being finite or whose straps stretch
+and a finite-difference strap stiffness; the drives, explicit too, add their own limit
+(``DRIVE_STABILITY_LIMIT_S``). The step is chosen at half the smaller one, a requested
+step above it is refused, and a run whose state stops being finite or whose straps stretch
 past any physical amount is reported as diverged, never returned.
 """
 
@@ -21,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
-from pydrake.multibody.tree import MultibodyForces, PdControllerGains, SpatialInertia
+from pydrake.multibody.tree import MultibodyForces, SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
@@ -32,7 +34,7 @@ from misalign.evaluation import (EvaluationError, EvaluationResult, StrapLoads,
                                  _spatial_force_in_A)
 from misalign.motion import WristMotion
 from misalign.plant import (HUMAN_MODEL_URL, WristExoPlant, add_wrist_and_exo,
-                            configure_context, make_parser, set_exo_joints,
+                            configure_context, make_parser, set_exo_joints, set_exo_masses,
                             set_human_joints)
 
 # The prescribed human's bodies weigh this many times their real mass in the dynamic
@@ -43,16 +45,18 @@ HUMAN_MASS_SCALE = 1e4
 # inside the explicit limit (omega dt < 2) at millisecond steps.
 HUMAN_POSITION_GAIN = 1e4
 HUMAN_VELOCITY_GAIN = 200.0
-# Robot-led exo motors, SAP implicit PD: ~10 urad under 1 N m.
-EXO_MOTOR_GAINS = (1e5, 1e2)
+# The drives are explicit (torques from the state at the start of a step): symplectic
+# Euler on their critically damped error loop is stable for omega dt < 0.83.
+DRIVE_STABILITY_LIMIT_S = 0.83 / np.sqrt(HUMAN_POSITION_GAIN)
 # Fraction of the explicit stability limit used when the step is chosen automatically.
 STABILITY_SAFETY = 0.5
 # A strap stretched this far has left the physics the bushing models (divergence).
 DIVERGED_STRETCH_M = 0.05
 
 
-def _scale_human_masses(plant, human, context):
-    for index in plant.GetBodyIndices(human):
+def _make_heavy(plant, model_instance, context):
+    """Scale a prescribed model's bodies by HUMAN_MASS_SCALE in a context."""
+    for index in plant.GetBodyIndices(model_instance):
         body = plant.get_body(index)
         inertia = body.CalcSpatialInertiaInBodyFrame(context)
         body.SetSpatialInertiaInBodyFrame(context, SpatialInertia(
@@ -60,17 +64,48 @@ def _scale_human_masses(plant, human, context):
             G_SP_E=inertia.get_unit_inertia()))
 
 
-def _human_controller_plant(gravity_m_s2):
-    """The human chain alone, forearm welded: the inverse-dynamics model. Its gravity
-    must be the simulated one: on the heavy bodies a wrong direction is a big force."""
+def _controller_plant(models, gravity_m_s2, configure=None):
+    """The prescribed models alone, ``models`` a list of (url, body, parent body or None
+    for the world) welds: the inverse-dynamics model. Its gravity must be the simulated
+    one: on heavy bodies a wrong direction is a big force."""
     plant = MultibodyPlant(0.0)
-    (human,) = make_parser(plant).AddModels(url=HUMAN_MODEL_URL)
-    plant.WeldFrames(plant.world_frame(), plant.GetBodyByName("forearm", human).body_frame())
+    parser = make_parser(plant)
+    instances = []
+    for url, body, parent in models:
+        (model,) = parser.AddModels(url=url)
+        parent_frame = (plant.world_frame() if parent is None
+                        else plant.GetBodyByName(parent).body_frame())
+        plant.WeldFrames(parent_frame, plant.GetBodyByName(body, model).body_frame())
+        instances.append(model)
     plant.mutable_gravity_field().set_gravity_vector(np.asarray(gravity_m_s2, dtype=float))
     plant.Finalize()
     context = plant.CreateDefaultContext()
-    _scale_human_masses(plant, human, context)
+    if configure is not None:
+        configure(plant, instances, context)
+    for model in instances:
+        _make_heavy(plant, model, context)
     return plant, context
+
+
+def _add_inverse_dynamics_drive(builder, controller_model, path, state_port, actuation_port):
+    """Drive (heavy) models along ``path`` with inverse dynamics and its accelerations.
+
+    The controller plant's velocities and actuators must be ordered as ``state_port``
+    and ``actuation_port`` are: the same models parsed in the same order.
+    """
+    controller_plant, controller_context = controller_model
+    dofs = controller_plant.num_velocities()
+    desired_state = builder.AddSystem(TrajectorySource(path, output_derivative_order=1))
+    desired_acceleration = builder.AddSystem(TrajectorySource(path.derivative(2)))
+    controller = builder.AddSystem(InverseDynamicsController(
+        controller_plant, kp=np.full(dofs, HUMAN_POSITION_GAIN), ki=np.zeros(dofs),
+        kd=np.full(dofs, HUMAN_VELOCITY_GAIN), has_reference_acceleration=True,
+        plant_context=controller_context))
+    builder.Connect(state_port, controller.get_input_port_estimated_state())
+    builder.Connect(desired_state.get_output_port(), controller.get_input_port_desired_state())
+    builder.Connect(desired_acceleration.get_output_port(),
+                    controller.get_input_port_desired_acceleration())
+    builder.Connect(controller.get_output_port_control(), actuation_port)
 
 
 def _hermite(time_s, positions, rates):
@@ -78,8 +113,8 @@ def _hermite(time_s, positions, rates):
 
 
 def build_dynamic_diagram(*, design, mode, settings, exo_centre_mm, time_step_s, motion):
-    """Diagram of the plant, the human's inverse-dynamics drive, the exo's motors
-    (robot-led) and a log of the plant state at every sample time."""
+    """Diagram of the plant, the inverse-dynamics drives of the prescribed models and a
+    log of the plant state at every sample time."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=time_step_s, discrete_contact_approximation="sap"),
@@ -87,52 +122,43 @@ def build_dynamic_diagram(*, design, mode, settings, exo_centre_mm, time_step_s,
     system = add_wrist_and_exo(plant, design=design, mode=mode, settings=settings,
                                exo_centre_mm=exo_centre_mm)
     time_s = motion.time_s
-    human_path = _hermite(
-        time_s, np.vstack([motion.d2_mm * 1e-3, motion.rud_rad, motion.fe_rad]),
-        np.vstack([motion.d2_rate_mm_s * 1e-3, motion.rud_rate_rad_s, motion.fe_rate_rad_s]))
-    desired_state = builder.AddSystem(TrajectorySource(human_path, output_derivative_order=1))
-    desired_acceleration = builder.AddSystem(TrajectorySource(human_path.derivative(2)))
-    controller_plant, controller_context = _human_controller_plant(
-        settings.gravity_in_forearm_m_s2)
-    controller = builder.AddSystem(InverseDynamicsController(
-        controller_plant, kp=np.full(3, HUMAN_POSITION_GAIN), ki=np.zeros(3),
-        kd=np.full(3, HUMAN_VELOCITY_GAIN), has_reference_acceleration=True,
-        plant_context=controller_context))
-    builder.Connect(plant.get_state_output_port(system.human),
-                    controller.get_input_port_estimated_state())
-    builder.Connect(desired_state.get_output_port(), controller.get_input_port_desired_state())
-    builder.Connect(desired_acceleration.get_output_port(),
-                    controller.get_input_port_desired_acceleration())
-    builder.Connect(controller.get_output_port_control(),
-                    plant.get_actuation_input_port(system.human))
+    gravity = settings.gravity_in_forearm_m_s2
+    human_q = np.vstack([motion.d2_mm * 1e-3, motion.rud_rad, motion.fe_rad])
+    human_v = np.vstack([motion.d2_rate_mm_s * 1e-3, motion.rud_rate_rad_s,
+                         motion.fe_rate_rad_s])
+    human_model = (HUMAN_MODEL_URL, "forearm", None)
     if mode == "robot-led":
-        for joint in system.exo_joints:
-            for index in plant.GetJointActuatorIndices(system.exo):
-                actuator = plant.get_joint_actuator(index)
-                if actuator.joint().index() == joint.index():
-                    actuator.set_controller_gains(PdControllerGains(p=EXO_MOTOR_GAINS[0],
-                                                                    d=EXO_MOTOR_GAINS[1]))
+        # Position-controlled motors: the exo follows the angles as rigidly as the hand
+        # (its motor torques come from Drake's inverse dynamics with its true masses).
+        # One drive for both: the plant's full state and actuation are [human, exo].
         angles = design.robot_led_joint_angles(motion.rud_rad, motion.fe_rad)
         rates = design.robot_led_joint_angles(motion.rud_rate_rad_s, motion.fe_rate_rad_s)
-        # SAP's implicit PD pulls the state at the end of a step towards the desired
-        # state read at its start: feed the motors the reference one step ahead, or the
-        # exo lags the (feedforward-driven) hand by a step, v dt ~ 1.6 mrad here.
-        exo_source = builder.AddSystem(TrajectorySource(
-            _hermite(time_s - time_step_s, angles.T, rates.T), output_derivative_order=1))
-        builder.Connect(exo_source.get_output_port(),
-                        plant.get_desired_state_input_port(system.exo))
-    elif plant.num_actuated_dofs(system.exo) > 0:
-        # Human-led with motors left in (rotor inertia): back-driven, no command.
-        idle = builder.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuated_dofs(system.exo))))
-        builder.Connect(idle.get_output_port(), plant.get_actuation_input_port(system.exo))
+
+        def configure(controller_plant, instances, context):
+            exo = instances[1]
+            design.configure_context(controller_plant, exo, context, centre_mm=exo_centre_mm,
+                                     hand_cuff_mm=settings.anthropometry.hand_cuff_mm)
+            set_exo_masses(controller_plant, exo, context, design, settings)
+
+        _add_inverse_dynamics_drive(
+            builder, _controller_plant([human_model, (design.model_url, design.base_body,
+                                                      "forearm")], gravity, configure),
+            _hermite(time_s, np.vstack([human_q, angles.T]), np.vstack([human_v, rates.T])),
+            plant.get_state_output_port(), plant.get_actuation_input_port())
+    else:
+        _add_inverse_dynamics_drive(
+            builder, _controller_plant([human_model], gravity), _hermite(time_s, human_q, human_v),
+            plant.get_state_output_port(system.human),
+            plant.get_actuation_input_port(system.human))
+        if plant.num_actuated_dofs(system.exo) > 0:
+            # Motors left in (rotor inertia): back-driven, no command.
+            idle = builder.AddSystem(ConstantVectorSource(
+                np.zeros(plant.num_actuated_dofs(system.exo))))
+            builder.Connect(idle.get_output_port(), plant.get_actuation_input_port(system.exo))
     sample_period_s = float(time_s[1] - time_s[0])
     state_log = LogVectorOutput(plant.get_state_output_port(), builder, sample_period_s)
-    actuation_log = None
-    if mode == "robot-led":
-        actuation_log = LogVectorOutput(plant.get_net_actuation_output_port(system.exo),
-                                        builder, sample_period_s)
     diagram = builder.Build()
-    return diagram, system, scene_graph, state_log, actuation_log
+    return diagram, system, scene_graph, state_log
 
 
 def strap_stability_limit_s(system: WristExoPlant, plant_context) -> float:
@@ -180,9 +206,16 @@ def _probe_limit(*, design, mode, settings, exo_centre_mm, motion):
                                exo_centre_mm=exo_centre_mm)
     context = plant.CreateDefaultContext()
     configure_context(system, context)
-    _scale_human_masses(plant, system.human, context)
+    _make_prescribed_heavy(system, context)
     _set_initial_state(system, context, motion)
     return strap_stability_limit_s(system, context)
+
+
+def _make_prescribed_heavy(system, context):
+    """The prescribed models (the human; robot-led also the exo) made heavy."""
+    _make_heavy(system.plant, system.human, context)
+    if system.mode == "robot-led":
+        _make_heavy(system.plant, system.exo, context)
 
 
 def _set_initial_state(system, context, motion, X_ForearmExoBase=None, exo_angles_rad=None):
@@ -221,22 +254,27 @@ def _strap_loads_from_states(system, states, time_s, time_step_s):
     n = states.shape[1]
     loads = [[np.zeros((n, 3)) for _ in range(3)] for _ in straps]
     exo_angles = np.zeros((n, len(system.exo_joints)))
+    finite = np.all(np.isfinite(states), axis=0)
+    if not np.all(finite):
+        first = int(np.argmin(finite))
+        raise EvaluationError(f"dynamic simulation diverged at t = {time_s[first]:.3f} s "
+                              f"(non-finite state; time step {time_step_s:.3g} s)")
     for i in range(n):
-        if not np.all(np.isfinite(states[:, i])):
-            raise EvaluationError(f"dynamic simulation diverged at t = {time_s[i]:.3f} s "
-                                  f"(non-finite state; time step {time_step_s:.3g} s)")
         plant.SetPositionsAndVelocities(context, states[:, i])
         for k, (bushing, frame_A, frame_C) in enumerate(straps):
-            p = plant.CalcRelativeTransform(context, frame_A, frame_C).translation()
-            if np.linalg.norm(p) > DIVERGED_STRETCH_M:
-                raise EvaluationError(
-                    f"dynamic simulation diverged at t = {time_s[i]:.3f} s: strap stretched "
-                    f"{1e3 * np.linalg.norm(p):.0f} mm (time step {time_step_s:.3g} s)")
-            loads[k][0][i] = p
-            loads[k][1][i], loads[k][2][i] = _spatial_force_in_A(system, context, bushing,
-                                                                 frame_A, frame_C)
+            X_AC = plant.CalcRelativeTransform(context, frame_A, frame_C)
+            loads[k][0][i] = X_AC.translation()
+            loads[k][1][i], loads[k][2][i] = _spatial_force_in_A(
+                system, context, bushing, frame_A, frame_C, R_AC=X_AC.rotation().matrix())
         for j, joint in enumerate(system.exo_joints):
             exo_angles[i, j] = joint.get_angle(context)
+    for k, strap in enumerate(("hand", "forearm")[:len(straps)]):
+        stretch = np.linalg.norm(loads[k][0], axis=1)
+        if np.any(stretch > DIVERGED_STRETCH_M):
+            first = int(np.argmax(stretch > DIVERGED_STRETCH_M))
+            raise EvaluationError(
+                f"dynamic simulation diverged at t = {time_s[first]:.3f} s: {strap} strap "
+                f"stretched {1e3 * stretch[first]:.0f} mm (time step {time_step_s:.3g} s)")
     hand = StrapLoads(*loads[0])
     if len(loads) > 1:
         forearm = StrapLoads(*loads[1])
@@ -254,8 +292,13 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
     ``check_stability=False`` lets a requested step above the stability limit through
     (only to show that divergence is then caught and reported).
     """
-    limit_s = _probe_limit(design=design, mode=mode, settings=settings,
-                           exo_centre_mm=exo_centre_mm, motion=motion)
+    if mode == "robot-led":
+        # Both ends of the only strap are prescribed (heavy, driven): no strap mode.
+        limit_s = DRIVE_STABILITY_LIMIT_S
+    else:
+        limit_s = min(DRIVE_STABILITY_LIMIT_S,
+                      _probe_limit(design=design, mode=mode, settings=settings,
+                                   exo_centre_mm=exo_centre_mm, motion=motion))
     sample_period_s = float(motion.time_s[1] - motion.time_s[0])
     if check_stability or settings.time_step_s is None:
         time_step_s = choose_time_step(limit_s, settings.time_step_s)
@@ -263,7 +306,7 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
         time_step_s = settings.time_step_s
     # Land on every output sample: an integer number of steps per sample.
     time_step_s = sample_period_s / np.ceil(sample_period_s / time_step_s - 1e-9)
-    diagram, system, _, state_log, actuation_log = build_dynamic_diagram(
+    diagram, system, _, state_log = build_dynamic_diagram(
         design=design, mode=mode, settings=settings, exo_centre_mm=exo_centre_mm,
         time_step_s=time_step_s, motion=motion)
     plant = system.plant
@@ -271,7 +314,7 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
     root_context = simulator.get_mutable_context()
     context = plant.GetMyMutableContextFromRoot(root_context)
     configure_context(system, context)
-    _scale_human_masses(plant, system.human, context)
+    _make_prescribed_heavy(system, context)
     _set_initial_state(system, context, motion, initial_base_pose, initial_exo_angles_rad)
     simulator.Initialize()
     end_s = float(motion.time_s[-1])
@@ -289,8 +332,8 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
     hand, forearm, exo_angles = _strap_loads_from_states(system, states, motion.time_s,
                                                          time_step_s)
     exo_torques = np.zeros_like(exo_angles)
-    if actuation_log is not None:
-        exo_torques = actuation_log.FindLog(root_context).data().T.copy()
+    if mode == "robot-led":
+        exo_torques = _motor_torques(system, states, build_acceleration(system, motion))
     diagnostics = {"time_step_s": time_step_s, "stability_limit_s": limit_s,
                    "steps": int(round(end_s / time_step_s))}
     if mode == "human-led":
@@ -298,6 +341,41 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
     return EvaluationResult(level="dynamic", hand=hand, forearm=forearm,
                             exo_angles_rad=exo_angles, exo_torques_nm=exo_torques,
                             diagnostics=diagnostics)
+
+
+def build_acceleration(system, motion):
+    """The prescribed generalized accelerations (nv, N): the drives' references."""
+    plant = system.plant
+    accelerations = np.zeros((plant.num_velocities(), motion.samples))
+    paths = [(system.human_joints, _hermite(
+        motion.time_s, np.vstack([motion.d2_mm * 1e-3, motion.rud_rad, motion.fe_rad]),
+        np.vstack([motion.d2_rate_mm_s * 1e-3, motion.rud_rate_rad_s,
+                   motion.fe_rate_rad_s])))]
+    angles = system.design.robot_led_joint_angles(motion.rud_rad, motion.fe_rad)
+    rates = system.design.robot_led_joint_angles(motion.rud_rate_rad_s, motion.fe_rate_rad_s)
+    paths.append((system.exo_joints, _hermite(motion.time_s, angles.T, rates.T)))
+    for joints, path in paths:
+        values = path.derivative(2).vector_values(motion.time_s)
+        for row, joint in enumerate(joints):
+            accelerations[joint.velocity_start()] = values[row]
+    return accelerations
+
+
+def _motor_torques(system, states, accelerations):
+    """Robot-led motor torques along the simulated motion: Drake's inverse dynamics of
+    the plant with its true masses, straps and gravity included (statics plus inertia)."""
+    plant = system.plant
+    context = plant.CreateDefaultContext()
+    configure_context(system, context)
+    forces = MultibodyForces(plant)
+    torques = np.zeros((states.shape[1], len(system.exo_joints)))
+    for i in range(states.shape[1]):
+        plant.SetPositionsAndVelocities(context, states[:, i])
+        plant.CalcForceElementsContribution(context, forces)
+        generalized = plant.CalcInverseDynamics(context, accelerations[:, i], forces)
+        for j, joint in enumerate(system.exo_joints):
+            torques[i, j] = generalized[joint.velocity_start()]
+    return torques
 
 
 def _base_poses(system, states):
