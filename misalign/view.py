@@ -40,7 +40,10 @@ from pathlib import Path
 import numpy as np
 
 LOOPBACK_HOST = "127.0.0.1"
-FORCE_SCALE_M_PER_N = 0.005          # arrow length: 5 mm per newton
+FORCE_SCALE_M_PER_N = 0.01           # arrow length: 10 mm per newton
+# Millimetre misalignments vanish next to a 25 cm arm: draw the vector this many times
+# longer (the label gives the true length).
+MISALIGNMENT_DRAWN_SCALE = 10.0
 HUMAN_OPACITY = 0.8                  # see-through skin so the centres show
 # Force arrows start this far dorsal of the cuff centre (outside the exo plate).
 ARROW_DORSAL_OFFSET_M = 0.045
@@ -209,10 +212,12 @@ class StudyScene:
             frame.position = position
         human, exo = state["human_centre"], state["exo_centre"]
         self.exo_centre.position = exo
-        self.misalignment.points = np.array([[exo, human]], dtype=np.float32)
+        drawn_tip = exo + MISALIGNMENT_DRAWN_SCALE * (human - exo)
+        self.misalignment.points = np.array([[exo, drawn_tip]], dtype=np.float32)
         self.centre_label.position = human + np.array([0.0, 0.0, 0.012])
-        self.centre_label.text = (f"d2 {state['d2_mm']:.1f} mm, "
-                                  f"misalignment {state['misalignment_mm']:.1f} mm")
+        self.centre_label.text = (f"d2 {state['d2_mm']:.1f} mm, misalignment "
+                                  f"{state['misalignment_mm']:.1f} mm "
+                                  f"(drawn x{MISALIGNMENT_DRAWN_SCALE:g})")
         forearm_name = "forearm" if self.system.mode == "human-led" else "forearm mount"
         for name, arrow, label, text in (
                 ("hand", self.hand_arrow, self.hand_label, "hand"),

@@ -92,39 +92,22 @@ def forward_kinematics(d2_mm, rud_rad, fe_rad, a4_mm, *, out=None):
         p = [d2, 0, 0] + a4 n
 
     ``out``: an optional (..., 4, 4) array to fill (reused buffers avoid the page faults
-    of a fresh 128 MB array per million poses). Each entry is computed straight into its
-    slot, which is what makes this run at memory speed.
+    of a fresh 128 MB array per million poses).
     """
+    from misalign.kernels import wrist_forward_kinematics
     d2_mm, rud_rad, fe_rad, a4_mm = np.broadcast_arrays(
         *(np.asarray(v, dtype=float) for v in (d2_mm, rud_rad, fe_rad, a4_mm)))
     shape = d2_mm.shape + (4, 4)
     if out is None:
-        X = np.zeros(shape)
-    else:
-        if out.shape != shape:
-            raise ValueError(f"out must have shape {shape}, got {out.shape}")
-        X = out
-        X[..., 2, 2] = 0.0
-        X[..., 3, :3] = 0.0
-    c3, s3 = X[..., 1, 2], X[..., 0, 2]
-    np.cos(rud_rad, out=c3)
-    np.sin(rud_rad, out=s3)
-    c4, s4 = X[..., 2, 1], X[..., 2, 0]
-    np.cos(fe_rad, out=c4)
-    np.sin(fe_rad, out=s4)
-    np.multiply(c3, c4, out=X[..., 0, 0])
-    np.multiply(s3, c4, out=X[..., 1, 0])
-    np.multiply(c3, s4, out=X[..., 0, 1])
-    np.negative(X[..., 0, 1], out=X[..., 0, 1])
-    np.multiply(s3, s4, out=X[..., 1, 1])
-    np.negative(X[..., 1, 1], out=X[..., 1, 1])
-    np.negative(c3, out=X[..., 1, 2])
-    np.multiply(X[..., 0, 0], a4_mm, out=X[..., 0, 3])
-    X[..., 0, 3] += d2_mm
-    np.multiply(X[..., 1, 0], a4_mm, out=X[..., 1, 3])
-    np.multiply(s4, a4_mm, out=X[..., 2, 3])
-    X[..., 3, 3] = 1.0
-    return X
+        out = np.empty(shape)
+    elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}")
+    # One compiled pass per sample writes all 16 entries: memory speed, not 16 strided
+    # numpy passes.
+    wrist_forward_kinematics(*(np.ascontiguousarray(v).reshape(-1)
+                               for v in (d2_mm, rud_rad, fe_rad, a4_mm)),
+                             out.reshape(-1, 4, 4))
+    return out
 
 
 def fingertip_position(d2_mm, rud_rad, fe_rad, a4_mm):
