@@ -196,7 +196,7 @@ def format_metrics(run: StudyRun) -> str:
     return "\n".join(lines)
 
 
-class _OneLineErrorParser(argparse.ArgumentParser):
+class OneLineErrorParser(argparse.ArgumentParser):
     """Usage errors as one line and exit status 2, like every other bad input."""
 
     def error(self, message):
@@ -204,7 +204,7 @@ class _OneLineErrorParser(argparse.ArgumentParser):
 
 
 def build_argument_parser():
-    parser = _OneLineErrorParser(
+    parser = OneLineErrorParser(
         prog="python -m misalign.study", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument(
@@ -277,25 +277,42 @@ def settings_from_arguments(arguments) -> StudySettings:
     return validate(dataclasses.replace(settings, **top), where="command line")
 
 
+# Every error a command reports as one line with exit status 2 (bad input or numerical
+# trouble); anything else is a bug and keeps its traceback.
+INPUT_ERRORS = (StudyError, SettingsError, TrajectoryError, EvaluationError, ValueError)
+
+
+def one_line(error) -> str:
+    text = str(error)
+    return text.splitlines()[0] if text else type(error).__name__
+
+
+def run_from_arguments(arguments, report=None) -> StudyRun:
+    """The study the parsed command line asks for (flags over --config over defaults)."""
+    settings = settings_from_arguments(arguments)
+    if arguments.design is None and not arguments.config:
+        raise StudyError("--design is required (known: " + ", ".join(sorted(DESIGNS)) + ")")
+    return run_study(settings, report=report)
+
+
 def main(argv=None):
     from misalign.view import add_view_arguments, handle_view_arguments
     parser = add_view_arguments(build_argument_parser())
     arguments = parser.parse_args(argv)
 
-    def fail(message):
-        print(f"{parser.prog}: error: {message}", file=sys.stderr)
-        return 2
-
     def notice(message):
         print(f"{parser.prog}: note: {message}", file=sys.stderr)
 
+    from misalign.view import ViewError, check_host
     try:
-        settings = settings_from_arguments(arguments)
-        if arguments.design is None and not arguments.config:
-            return fail("--design is required (known: " + ", ".join(sorted(DESIGNS)) + ")")
-        run = run_study(settings, report=notice)
-    except (StudyError, SettingsError, TrajectoryError, EvaluationError, ValueError) as error:
-        return fail(str(error).splitlines()[0] if str(error) else type(error).__name__)
+        if arguments.view:
+            # Refuse a non-loopback address before the study runs, not after.
+            check_host(arguments.host or "127.0.0.1", arguments.host is not None)
+        run = run_from_arguments(arguments, report=notice)
+    except (*INPUT_ERRORS, ViewError) as error:
+        print(f"{parser.prog}: error: {one_line(error)}", file=sys.stderr)
+        return 2
+    settings = run.settings
     out_dir = arguments.out or Path("results") / f"{settings.design}-{settings.mode}-{settings.level}"
     write_study(run, out_dir)
     print(format_metrics(run))

@@ -186,7 +186,7 @@ class StudyScene:
     def frame_state(self, i):
         """Everything drawn at sample i, computed (no messages sent)."""
         self.set_sample(i)
-        plant, context, frames = self.plant, self.context, self.system.frames
+        context, frames = self.context, self.system.frames
         result, motion = self.run.result, self.run.motion
         state = {"poses": self.drake.poses(context)}
         human_centre = frames["carpus"].CalcPoseInWorld(context).translation()
@@ -592,18 +592,18 @@ def _add_server_arguments(group):
 
 
 def write_offscreen(viewer, *, record=None, html=None, png=None, time_s=None,
-                    report=print):
+                    fps=RECORD_FPS, report=print):
     """Write the requested offscreen outputs from a started Viewer; returns paths."""
     written = []
     if record:
         path = Path(record)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(viewer.record())
+        path.write_bytes(viewer.record(fps=fps))
         written.append(path)
     if html:
         path = Path(html)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(viewer.record_html(), encoding="utf-8")
+        path.write_text(viewer.record_html(fps=fps), encoding="utf-8")
         written.append(path)
     if png:
         from misalign.browser import screenshot_html
@@ -634,7 +634,7 @@ def serve_forever(viewer, report=print):
         report("misalign viewer: stopped")
 
 
-def handle_view_arguments(arguments, run, out_dir, report=print):
+def handle_view_arguments(arguments, run, out_dir, report=print, fps=RECORD_FPS):
     """For python -m misalign.study: act on --view/--record/--html/--png after a run.
 
     ``--record`` without a file writes ``out_dir/recording.viser``. Returns the paths
@@ -657,7 +657,8 @@ def handle_view_arguments(arguments, run, out_dir, report=print):
     viewer.start()
     try:
         written = write_offscreen(viewer, record=record, html=arguments.html,
-                                  png=arguments.png, time_s=arguments.time, report=report)
+                                  png=arguments.png, time_s=arguments.time, fps=fps,
+                                  report=report)
     except BaseException:
         viewer.close()
         raise
@@ -670,9 +671,10 @@ def handle_view_arguments(arguments, run, out_dir, report=print):
 
 def build_argument_parser():
     from misalign.study import build_argument_parser as study_parser
-    parser = argparse.ArgumentParser(prog="python -m misalign.view", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     parents=[study_parser()], conflict_handler="resolve")
+    from misalign.study import OneLineErrorParser
+    parser = OneLineErrorParser(prog="python -m misalign.view", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                parents=[study_parser()], conflict_handler="resolve")
     parser.add_argument("--record", default=None, metavar="FILE.viser",
                         help="write a viser recording of the motion and exit")
     parser.add_argument("--html", default=None, metavar="FILE.html",
@@ -689,11 +691,7 @@ def build_argument_parser():
 
 
 def main(argv=None):
-    from misalign.designs import DESIGNS
-    from misalign.evaluation import EvaluationError
-    from misalign.settings import SettingsError
-    from misalign.study import StudyError, run_study, settings_from_arguments
-    from misalign.trajectory import TrajectoryError
+    from misalign.study import INPUT_ERRORS, one_line, run_from_arguments
 
     parser = build_argument_parser()
     arguments = parser.parse_args(argv)
@@ -711,45 +709,16 @@ def main(argv=None):
     try:
         if not offscreen:
             check_host(host, explicit)
-        settings = settings_from_arguments(arguments)
-        if arguments.design is None and not arguments.config:
-            return fail("--design is required (known: " + ", ".join(sorted(DESIGNS)) + ")")
-        run = run_study(settings, report=notice)
-    except (StudyError, SettingsError, TrajectoryError, EvaluationError, ViewError,
-            ValueError) as error:
-        return fail(str(error).splitlines()[0] if str(error) else type(error).__name__)
+        run = run_from_arguments(arguments, report=notice)
+    except (*INPUT_ERRORS, ViewError) as error:
+        return fail(one_line(error))
 
-    if offscreen:
-        viewer = Viewer(run=run, port=0, gui=False)
-        if arguments.time is not None:
-            viewer.time_s = arguments.time
-        viewer.start()
-        try:
-            if arguments.record:
-                Path(arguments.record).parent.mkdir(parents=True, exist_ok=True)
-                Path(arguments.record).write_bytes(viewer.record(fps=arguments.fps))
-                print(f"wrote {arguments.record}")
-            if arguments.html:
-                Path(arguments.html).parent.mkdir(parents=True, exist_ok=True)
-                Path(arguments.html).write_text(viewer.record_html(fps=arguments.fps),
-                                                encoding="utf-8")
-                print(f"wrote {arguments.html}")
-            if arguments.png:
-                write_offscreen(viewer, png=arguments.png, time_s=arguments.time)
-        except Exception as error:
-            return fail(str(error).splitlines()[0])
-        finally:
-            viewer.close()
-        return 0
-
+    # This command serves the live viewer unless it was asked for files only.
+    arguments.view = not offscreen
     try:
-        viewer = Viewer(run=run, host=host, port=arguments.port, allow_remote=explicit)
-    except ViewError as error:
-        return fail(str(error))
-    if arguments.time is not None:
-        viewer.time_s = arguments.time
-    viewer.start()
-    serve_forever(viewer)
+        handle_view_arguments(arguments, run, out_dir=Path.cwd(), fps=arguments.fps)
+    except (ViewError, OSError, RuntimeError) as error:
+        return fail(one_line(error))
     return 0
 
 

@@ -13,7 +13,7 @@ from misalign.designs import design_by_name
 from misalign.evaluation import (EvaluationError, evaluate_kinematic,
                                  evaluate_with_drake_per_sample)
 from misalign.motion import WristMotion, wrist_motion
-from misalign.plant import configure_context, set_exo_joints, set_human_joints
+from misalign.plant import configure_context, set_human_joints
 from misalign.protocol import ProtocolSettings, protocol_trajectory
 from misalign.bushing import rotation_from_vector
 from misalign.quasistatic import equilibrium_at_start, solve_quasi_static

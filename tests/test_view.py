@@ -108,7 +108,6 @@ def test_scene_is_the_models_illustration_geometry(run):
     viewer = Viewer(run=run, gui=False).start()
     try:
         scene = viewer.scene
-        inspector_ids = scene.drake.plant  # noqa: F841  (plant kept for poses)
         keys = set(scene.drake.nodes)
         assert {"human_wrist/forearm", "human_wrist/hand", "human_wrist/carpus",
                 "fixed_axis_exo/exo_base", "fixed_axis_exo/exo_gimbal",
