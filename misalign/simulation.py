@@ -116,8 +116,11 @@ def build_dynamic_diagram(*, design, mode, settings, exo_centre_mm, time_step_s,
     """Diagram of the plant, the inverse-dynamics drives of the prescribed models and a
     log of the plant state at every sample time."""
     builder = DiagramBuilder()
+    # Unsampled output ports: the drives and the log read the state as it is, without a
+    # second, sampled copy of every output (15 % of a step here).
     plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=time_step_s, discrete_contact_approximation="sap"),
+        MultibodyPlantConfig(time_step=time_step_s, discrete_contact_approximation="sap",
+                             use_sampled_output_ports=False),
         builder)
     system = add_wrist_and_exo(plant, design=design, mode=mode, settings=settings,
                                exo_centre_mm=exo_centre_mm)
