@@ -17,6 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 CHROMIUM_CANDIDATES = ("/usr/bin/chromium", "/usr/bin/chromium-browser",
                        "/usr/bin/google-chrome", "/usr/bin/google-chrome-stable")
 # Software WebGL, no network side traffic, no first-run UI.
@@ -168,3 +170,25 @@ def wait_for_client(server, timeout_s=30.0, browser=None):
                                + browser.log()[-800:])
         time.sleep(0.1)
     raise BrowserError(f"no browser connected to the viewer within {timeout_s:.0f} s")
+
+
+def render_live(server, url, *, height=800, width=1280, timeout_s=60.0):
+    """Pixels (height, width, 3) of a live viser scene, rendered by a headless Chromium
+    client (software WebGL) through viser's own ``get_render``.
+
+    The first renders can precede the scene's arrival; renders repeat until the image
+    shows something and two in a row agree (the scene has settled).
+    """
+    deadline = time.monotonic() + timeout_s
+    with LiveClient(url, window=(width, height)) as client_browser:
+        client = wait_for_client(server, timeout_s=timeout_s, browser=client_browser)
+        previous = None
+        while True:
+            image = client.get_render(height, width, timeout=20)
+            drawn = np.mean(np.any(image < 245, axis=-1)) > 0.005
+            if drawn and previous is not None and np.array_equal(image, previous):
+                return image
+            if time.monotonic() > deadline:
+                raise BrowserError(f"the scene did not settle in a headless render of {url} "
+                                   f"within {timeout_s:.0f} s")
+            previous = image if drawn else None

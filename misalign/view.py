@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import ipaddress
+import os
 import socket
 import sys
 import threading
@@ -606,11 +607,18 @@ def write_offscreen(viewer, *, record=None, html=None, png=None, time_s=None,
         path.write_text(viewer.record_html(fps=fps), encoding="utf-8")
         written.append(path)
     if png:
-        from misalign.browser import screenshot_html
+        from PIL import Image
+
+        from misalign.browser import render_live
         path = Path(png)
         path.parent.mkdir(parents=True, exist_ok=True)
-        page = viewer.frame_html(viewer.time_s if time_s is None else time_s)
-        screenshot_html(page, path)
+        viewer.set_time(viewer.time_s if time_s is None else time_s, plot=False)
+        # A live headless client renders the canvas alone (no page overlays); its
+        # start-up is far steadier than Chromium's --screenshot with virtual time.
+        image = render_live(viewer.server, viewer.url)
+        partial = path.with_name(f".{path.name}.partial")
+        Image.fromarray(image).save(partial, format="PNG")
+        os.replace(partial, path)
         written.append(path)
     for path in written:
         report(f"wrote {path}")
