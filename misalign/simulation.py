@@ -239,8 +239,9 @@ def choose_time_step(limit_s, requested_s=None):
     if requested_s is not None:
         if requested_s >= limit_s:
             raise ValueError(
-                f"time_step_s {requested_s:g} s is above the straps' explicit stability "
-                f"limit {limit_s:.4g} s (2/omega_max); SAP would return garbage")
+                f"time_step_s {requested_s:g} s is above the explicit stability limit "
+                f"{limit_s:.4g} s of the straps (2/omega_max) and drives; the "
+                "simulation would diverge or, worse, return garbage")
         return requested_s
     return STABILITY_SAFETY * limit_s
 
