@@ -191,3 +191,39 @@ def test_a_diverging_simulation_is_reported(settings):
     with pytest.raises(EvaluationError, match="diverged"):
         simulate(design=FIXED_AXIS, mode="human-led", settings=unstable,
                  exo_centre_mm=18.0, motion=motion, check_stability=False)
+
+
+@hypothesis_settings(max_examples=25, deadline=None)
+@given(offset_mm=st.floats(min_value=-5.0, max_value=5.0),
+       rud=st.floats(min_value=np.radians(-15), max_value=np.radians(25)),
+       fe=st.floats(min_value=np.radians(-40), max_value=np.radians(60)),
+       gravity_direction=st.tuples(*(st.floats(min_value=-1.0, max_value=1.0),) * 3).filter(
+           lambda v: np.linalg.norm(v) > 0.1))
+def test_straps_carry_exactly_the_devices_weight_at_balance(settings, offset_mm, rud, fe,
+                                                            gravity_direction):
+    """Physical invariant: at human-led balance the straps' forces on the limb add up to
+    the device's weight, whatever the posture, the misalignment or gravity's direction.
+    Drake evaluates the forces (independent of the kernel that found the balance)."""
+    gravity = 9.81 * np.asarray(gravity_direction) / np.linalg.norm(gravity_direction)
+    settings = dataclasses.replace(settings, gravity_in_forearm_m_s2=tuple(gravity))
+    system = make_system(settings, "human-led")
+    motion = WristMotion(*(np.full(1, v) for v in (0.0, 18.0 + offset_mm, rud, fe,
+                                                   0.0, 0.0, 0.0)), d2_source="test")
+    result = solve_quasi_static(system, motion)
+    plant = system.plant
+    context = plant.CreateDefaultContext()
+    configure_context(system, context)
+    set_human_joints(system, context, motion.d2_mm[0], rud, fe)
+    for joint, angle in zip(system.exo_joints, result.exo_angles_rad[0]):
+        joint.set_angle(context, angle)
+    plant.SetFreeBodyPose(context, plant.GetBodyByName("exo_base", system.exo),
+                          _base_poses(result)[0])
+    total_on_limb = np.zeros(3)
+    for bushing in (system.hand_strap, system.forearm_strap):
+        frame_C = bushing.frameC()
+        R_WC = frame_C.CalcPoseInWorld(context).rotation().matrix()
+        total_on_limb += R_WC @ bushing.CalcBushingSpatialForceOnFrameC(context).translational()
+    weight = sum(getattr(settings.exo, name) for name in
+                 ("base_mass_kg", "gimbal_mass_kg", "hand_link_mass_kg")) * gravity
+    # Newton stops below 1e-6 N of residual force.
+    np.testing.assert_allclose(total_on_limb, weight, atol=5e-6)
