@@ -115,6 +115,9 @@ class StudySettings:
     trajectory: str | None = None
     columns: str | None = None
     sample_rate_hz: float = 100.0
+    # Fingertip-pose recordings in the Leap sensor frame {L}: the sensor origin in {0}
+    # (the paper's p_0Lorg, mm). None: poses are already in {0}.
+    sensor_origin_mm: tuple[float, float, float] | None = None
     lowpass_hz: float | None = None
     neutral_calibration_s: float | None = None
     # Gravity in the forearm frame {0}, m/s^2. Default: forearm horizontal in neutral

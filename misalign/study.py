@@ -79,7 +79,8 @@ def load_study_trajectory(settings: StudySettings, report=None) -> Trajectory:
     return load_trajectory(path, columns=columns, sample_rate_hz=settings.sample_rate_hz,
                            neutral_calibration_s=settings.neutral_calibration_s,
                            lowpass_hz=settings.lowpass_hz,
-                           a4_mm=settings.anthropometry.a4_mm, report=report)
+                           a4_mm=settings.anthropometry.a4_mm,
+                           sensor_origin_mm=settings.sensor_origin_mm, report=report)
 
 
 def prepare_motion(settings: StudySettings, trajectory: Trajectory):
@@ -145,7 +146,8 @@ def run_study(settings: StudySettings, report=None) -> StudyRun:
     except TrajectoryError as error:
         raise StudyError(str(error)) from None
     motion, centre_mm, d2_name = prepare_motion(settings, trajectory)
-    if report is not None and settings.d2_model in PAPER_READING_NOTES:
+    if (report is not None and trajectory.d2_mm is None
+            and settings.d2_model in PAPER_READING_NOTES):
         report(PAPER_READING_NOTES[settings.d2_model])
     result = evaluate(settings, motion, centre_mm)
     metrics = study_metrics(motion, result, settings, centre_mm)
@@ -251,6 +253,11 @@ def build_argument_parser():
         "--a4-mm", type=float, default=None,
         help="rotation centre to middle fingertip, mm (the paper's a4)")
     parser.add_argument(
+        "--sensor-origin-mm", default=None, metavar="X,Y,Z",
+        help="for fingertip-pose recordings made in the Leap Motion frame {L}: where the "
+             "sensor's origin sits in the wrist frame {0}, mm (the paper's p_0Lorg); "
+             "without it, poses are taken to be in {0} already")
+    parser.add_argument(
         "--lowpass-hz", type=float, default=None,
         help="zero-phase low-pass cutoff applied to the recording, Hz (no lag)")
     parser.add_argument(
@@ -269,6 +276,15 @@ def settings_from_arguments(arguments) -> StudySettings:
         value = getattr(arguments, flag)
         if value is not None:
             top[field] = value
+    if arguments.sensor_origin_mm is not None:
+        try:
+            origin = tuple(float(v) for v in arguments.sensor_origin_mm.split(","))
+        except ValueError:
+            origin = ()
+        if len(origin) != 3 or not all(np.isfinite(origin)):
+            raise SettingsError(f"command line: --sensor-origin-mm must be three numbers "
+                                f"X,Y,Z, got {arguments.sensor_origin_mm!r}")
+        top["sensor_origin_mm"] = origin
     if arguments.exo_centre_mm is not None:
         top["exo"] = dataclasses.replace(settings.exo, centre_mm=arguments.exo_centre_mm)
     if arguments.a4_mm is not None:

@@ -123,3 +123,31 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path):
     assert expected in lines[0]
     assert not out.exists()
     assert not any(p.name.startswith(".out") for p in tmp_path.iterdir())
+
+
+def test_fingertip_pose_recording_in_the_sensor_frame(tmp_path):
+    """Poses from the Leap frame go through eq. (0l_trans) and the exact IK; their
+    measured d2 (here 20 mm, the exo centre 18 mm) then drives the strap."""
+    from misalign import wrist
+    from misalign.protocol import ProtocolSettings, protocol_trajectory
+    time_s, rud_deg, fe_deg = protocol_trajectory(ProtocolSettings(duration_s=4.0, cycles=1))
+    origin_mm = np.array([250.0, -30.0, -120.0])
+    X_L5 = wrist.wrist_poses_to_sensor(
+        wrist.forward_kinematics(20.0, np.radians(rud_deg), np.radians(fe_deg), 180.0),
+        origin_mm)
+    header = "time_s,x_mm,y_mm,z_mm,r11,r12,r13,r21,r22,r23,r31,r32,r33"
+    lines = [header] + [",".join(repr(float(v)) for v in
+                                 (t, *X[:3, 3], *X[:3, :3].reshape(-1)))
+                        for t, X in zip(time_s, X_L5)]
+    poses = tmp_path / "poses.csv"
+    poses.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    completed = run_study("--design", "fixed_axis", "--trajectory", str(poses),
+                          "--sensor-origin-mm", "250,-30,-120", "--exo-centre-mm", "18",
+                          "--out", str(out), cwd=tmp_path)
+    assert completed.returncode == 0, completed.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["d2_source"] == "measured"
+    # Exact IK on exact poses: the 2 mm offset comes back to round-off.
+    assert summary["metrics"]["hand_disp_peak_mm"] == pytest.approx(2.0, abs=1e-9)
+    assert summary["parameters"]["sensor_origin_mm"] == [250.0, -30.0, -120.0]
