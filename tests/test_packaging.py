@@ -1,0 +1,31 @@
+"""The models and the shipped study files travel inside the wheel, and pydrake finds
+them through the package:// URLs from an installed copy as from a checkout."""
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+from misalign.plant import HUMAN_MODEL_URL, models_directory
+from misalign.designs import DESIGNS
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_wheel_carries_models_and_studies(tmp_path):
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
+                    str(tmp_path), str(REPO)], check=True, capture_output=True, timeout=300)
+    (wheel,) = tmp_path.glob("misalign-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    urls = [HUMAN_MODEL_URL] + [design.model_url for design in DESIGNS.values()]
+    for url in urls:
+        assert "misalign/models/" + url.removeprefix("package://misalign/") in names
+    for shipped in ("misalign/studies/protocol_trial.csv", "misalign/studies/fixed_axis.toml",
+                    "misalign/models/package.xml"):
+        assert shipped in names
+
+
+def test_package_urls_resolve_to_the_shipped_files():
+    directory = Path(models_directory())
+    for url in [HUMAN_MODEL_URL] + [design.model_url for design in DESIGNS.values()]:
+        assert (directory / url.removeprefix("package://misalign/")).is_file()
