@@ -2,10 +2,10 @@
 
 A design is an SDFormat model in ``models/`` plus what the engine needs to know about
 it: its base body, its joints, how its parameters (joint centre, cuff position) are set
-in a plant context, the joint angles it takes when it drives the wrist (robot-led), and
-a vectorised closed form of its cuffs' relative motion for the kinematic level. The
-closed form is checked against Drake's own per-sample evaluation of the same plant in
-the tests, so a new design brings both.
+in a plant context, the joint angles it takes when it drives the wrist (robot-led), a
+compiled closed form of its cuffs' motion and motor statics for the kinematic level, and
+its human-led balance for the quasi-static level. Both are checked against Drake's own
+evaluation of the same plant in the tests, so a new design brings them with its tests.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Three levels, which agree where physics says they must:
 
-* ``kinematic`` (robot-led): both sides prescribed. The design's vectorised closed form
+* ``kinematic`` (robot-led): both sides prescribed. The design's compiled closed form
   gives each cuff's relative motion, the bushing law gives the strap force (stiffness
   and damping), and statics gives the exo joint torques. It equals Drake's per-sample
   evaluation of the same plant (``evaluate_with_drake_per_sample``), which the tests
@@ -11,8 +11,8 @@ Three levels, which agree where physics says they must:
   forearm strap and the exo joints) are solved for force balance of the strap springs
   and gravity at every sample; rates and inertia are ignored (an infinitely slow
   motion). Robot-led nothing is passive, so it is the kinematic level without damping.
-* ``dynamic``: Drake's Simulator with inertia, the human joints following the recording
-  through stiff PD control (see ``misalign.simulation``).
+* ``dynamic``: Drake's Simulator with inertia, the prescribed side following the
+  recording through inverse-dynamics drives (see ``misalign.simulation``).
 
 Conventions of every result: strap quantities are in the exo cuff's axes (axial along
 the limb, normal palmar positive, lateral radial positive); displacement is the limb
