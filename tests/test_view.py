@@ -41,6 +41,23 @@ RENDER = (400, 640)
 # slow: a small window and a short virtual time budget (enough to load and draw,
 # measured ~7 s wall) instead of the still-frame defaults (~60 s wall otherwise).
 PLAYBACK_SHOT = dict(window=(640, 400), budget_ms=800)
+# Under SwiftShader a playing page sometimes has not drawn its first frame when the
+# virtual time runs out; longer budgets are tried before the test gives up.
+PLAYBACK_BUDGETS_MS = (800, 1600, 3200)
+
+
+def shoot_playback(url, path, log=None):
+    """Screenshot a playing page, with growing time budgets until both chains show."""
+    for budget_ms in PLAYBACK_BUDGETS_MS:
+        attempt_log = [] if log is not None else None
+        shot = dict(PLAYBACK_SHOT, budget_ms=budget_ms)
+        image = read_png(browser.screenshot_url(url, path, log=attempt_log, **shot))
+        skin, blue = classify(image)
+        if skin > PRESENT and blue > PRESENT:
+            break
+    if log is not None:
+        log.extend(attempt_log)
+    return image
 
 
 def classify(image):
@@ -184,9 +201,7 @@ def test_self_contained_html_renders_from_disk(chromium, run, tmp_path):
     html = tmp_path / "out.html"
     html.write_text(page)
     log = []
-    png = browser.screenshot_url(html.as_uri(), tmp_path / "html.png", log=log,
-                                 **PLAYBACK_SHOT)
-    image = read_png(png)
+    image = shoot_playback(html.as_uri(), tmp_path / "html.png", log=log)
     assert not_blank(image)
     skin, blue = classify(image)
     assert skin > PRESENT and blue > PRESENT, (skin, blue)
@@ -216,7 +231,7 @@ def test_recording_plays_in_viser_static_viewer(chromium, run, tmp_path):
     thread.start()
     try:
         url = f"http://127.0.0.1:{httpd.server_address[1]}/index.html?playbackPath=/rec.viser"
-        image = read_png(browser.screenshot_url(url, tmp_path / "rec.png", **PLAYBACK_SHOT))
+        image = shoot_playback(url, tmp_path / "rec.png")
     finally:
         httpd.shutdown()
         httpd.server_close()
