@@ -10,8 +10,7 @@ The data flow, one stage per module:
 * the plant: ``plant`` (Drake MultibodyPlant from ``models/``), ``designs`` (the registry
   of exoskeleton designs);
 * evaluation: ``evaluation`` (kinematic level, Drake per-sample oracle),
-  ``quasistatic``, ``simulation`` (dynamic level), with ``kernels`` (compiled loops)
-  and ``bushing`` (rotation helpers);
+  ``quasistatic``, ``simulation`` (dynamic level), with ``kernels`` (compiled loops);
 * ``metrics``; then ``report`` (files) and ``view`` / ``scene`` / ``browser`` (viser).
 
 Commands: ``python -m misalign.study``, ``python -m misalign.fit``,

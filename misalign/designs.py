@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
+# The cuff frames turn the body axes so that X runs along the limb, Y is volar
+# (palmar) and Z radial: roll by +90 deg about the limb axis.
 R_BodyCuff = RotationMatrix.MakeXRotation(np.pi / 2)
 
 

@@ -113,12 +113,13 @@ def evaluate_kinematic(system: WristExoPlant, motion: WristMotion, *, damping=Tr
                             exo_torques_nm=torques, diagnostics={})
 
 
-def _spatial_force_in_A(system, context, bushing, frame_A, frame_C, R_AC=None):
-    """Bushing force/torque on C, about Co, in A's axes. Drake 1.51 returns it in C."""
+def drake_strap_sample(system: WristExoPlant, context, bushing, frame_A, frame_C):
+    """Drake's view of one strap in one context: (p_AC_A, force, torque), the force and
+    torque on C about Co in A's axes (Drake 1.51 returns them expressed in C)."""
+    X_AC = system.plant.CalcRelativeTransform(context, frame_A, frame_C)
+    R_AC = X_AC.rotation().matrix()
     F_C_C = bushing.CalcBushingSpatialForceOnFrameC(context)
-    if R_AC is None:
-        R_AC = system.plant.CalcRelativeRotationMatrix(context, frame_A, frame_C).matrix()
-    return R_AC @ F_C_C.translational(), R_AC @ F_C_C.rotational()
+    return X_AC.translation(), R_AC @ F_C_C.translational(), R_AC @ F_C_C.rotational()
 
 
 def evaluate_with_drake_per_sample(system: WristExoPlant, motion: WristMotion,
@@ -151,8 +152,7 @@ def evaluate_with_drake_per_sample(system: WristExoPlant, motion: WristMotion,
         if X_ForearmExoBase is not None:
             plant.SetFreeBodyPose(context, plant.GetBodyByName(system.design.base_body,
                                                                system.exo), X_ForearmExoBase[i])
-        p[i] = plant.CalcRelativeTransform(context, A, C).translation()
-        f[i], t[i] = _spatial_force_in_A(system, context, system.hand_strap, A, C)
+        p[i], f[i], t[i] = drake_strap_sample(system, context, system.hand_strap, A, C)
         plant.CalcForceElementsContribution(context, forces)
         # Statics: generalized forces of gravity and straps, without the velocity
         # terms' inertia (Coriolis) which the kinematic level leaves out too.

@@ -21,20 +21,17 @@ import importlib.resources
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import LinearBushingRollPitchYaw, SpatialInertia
 
-from misalign.designs import Design
+from misalign.designs import Design, R_BodyCuff
 from misalign.settings import StrapSettings, StudySettings
 
 HUMAN_MODEL_URL = "package://misalign/human_wrist.sdf"
 HUMAN_JOINT_NAMES = ("d2", "rud", "fe")
 
-# The cuff frames turn the body axes so that X runs along the limb, Y is volar
-# (palmar) and Z radial: roll by +90 deg about the limb axis.
-R_BodyCuff = RotationMatrix.MakeXRotation(np.pi / 2)
 
 
 def models_directory() -> str:

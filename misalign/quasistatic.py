@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from misalign.bushing import rotation_from_vector
 from misalign.evaluation import (EvaluationError, EvaluationResult, StrapLoads,
                                  _exo_mass_properties, _rotation_hand)
 from misalign.motion import WristMotion
@@ -93,6 +92,7 @@ def equilibrium_at_start(*, settings, design, exo_centre_mm, motion: WristMotion
     """
     from pydrake.math import RigidTransform, RotationMatrix
     from pydrake.multibody.plant import MultibodyPlant
+    from scipy.spatial.transform import Rotation
 
     from misalign.plant import add_wrist_and_exo
     system = add_wrist_and_exo(MultibodyPlant(0.0), design=design, mode="human-led",
@@ -101,6 +101,6 @@ def equilibrium_at_start(*, settings, design, exo_centre_mm, motion: WristMotion
                           ("time_s", "d2_mm", "rud_rad", "fe_rad", "d2_rate_mm_s",
                            "rud_rate_rad_s", "fe_rate_rad_s")), d2_source=motion.d2_source)
     result = solve_quasi_static(system, first)
-    R = rotation_from_vector(result.diagnostics["base_rotation_vector_rad"])[0]
+    R = Rotation.from_rotvec(result.diagnostics["base_rotation_vector_rad"][0]).as_matrix()
     X = RigidTransform(RotationMatrix(R), result.diagnostics["base_translation_m"][0])
     return X, result.exo_angles_rad[0]

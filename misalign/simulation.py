@@ -31,7 +31,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Tr
 from pydrake.trajectories import PiecewisePolynomial
 
 from misalign.evaluation import (EvaluationError, EvaluationResult, StrapLoads,
-                                 _spatial_force_in_A)
+                                 drake_strap_sample)
 from misalign.motion import WristMotion
 from misalign.plant import (HUMAN_MODEL_URL, WristExoPlant, add_wrist_and_exo,
                             configure_context, make_parser, set_exo_joints, set_exo_masses,
@@ -108,13 +108,23 @@ def _add_inverse_dynamics_drive(builder, controller_model, path, state_port, act
     builder.Connect(controller.get_output_port_control(), actuation_port)
 
 
-def _hermite(time_s, positions, rates):
-    return PiecewisePolynomial.CubicHermite(time_s, positions, rates)
+def prescribed_path(design, mode, motion):
+    """Cubic Hermite path of the prescribed joints through the samples and their rates:
+    the human's [d2 (m), rud, fe], robot-led followed by the exo's joints. Robot-led this
+    is the plant's whole velocity order (nothing floats)."""
+    positions = [motion.d2_mm * 1e-3, motion.rud_rad, motion.fe_rad]
+    rates = [motion.d2_rate_mm_s * 1e-3, motion.rud_rate_rad_s, motion.fe_rate_rad_s]
+    if mode == "robot-led":
+        positions += list(design.robot_led_joint_angles(motion.rud_rad, motion.fe_rad).T)
+        rates += list(design.robot_led_joint_angles(motion.rud_rate_rad_s,
+                                                    motion.fe_rate_rad_s).T)
+    return PiecewisePolynomial.CubicHermite(motion.time_s, np.vstack(positions),
+                                            np.vstack(rates))
 
 
 def build_dynamic_diagram(*, design, mode, settings, exo_centre_mm, time_step_s, motion):
     """Diagram of the plant, the inverse-dynamics drives of the prescribed models and a
-    log of the plant state at every sample time."""
+    log of the plant state at every sample time; also returns the prescribed path."""
     builder = DiagramBuilder()
     # Unsampled output ports: the drives and the log read the state as it is, without a
     # second, sampled copy of every output (15 % of a step here).
@@ -126,17 +136,12 @@ def build_dynamic_diagram(*, design, mode, settings, exo_centre_mm, time_step_s,
                                exo_centre_mm=exo_centre_mm)
     time_s = motion.time_s
     gravity = settings.gravity_in_forearm_m_s2
-    human_q = np.vstack([motion.d2_mm * 1e-3, motion.rud_rad, motion.fe_rad])
-    human_v = np.vstack([motion.d2_rate_mm_s * 1e-3, motion.rud_rate_rad_s,
-                         motion.fe_rate_rad_s])
+    path = prescribed_path(design, mode, motion)
     human_model = (HUMAN_MODEL_URL, "forearm", None)
     if mode == "robot-led":
         # Position-controlled motors: the exo follows the angles as rigidly as the hand
         # (its motor torques come from Drake's inverse dynamics with its true masses).
         # One drive for both: the plant's full state and actuation are [human, exo].
-        angles = design.robot_led_joint_angles(motion.rud_rad, motion.fe_rad)
-        rates = design.robot_led_joint_angles(motion.rud_rate_rad_s, motion.fe_rate_rad_s)
-
         def configure(controller_plant, instances, context):
             exo = instances[1]
             design.configure_context(controller_plant, exo, context, centre_mm=exo_centre_mm,
@@ -146,11 +151,10 @@ def build_dynamic_diagram(*, design, mode, settings, exo_centre_mm, time_step_s,
         _add_inverse_dynamics_drive(
             builder, _controller_plant([human_model, (design.model_url, design.base_body,
                                                       "forearm")], gravity, configure),
-            _hermite(time_s, np.vstack([human_q, angles.T]), np.vstack([human_v, rates.T])),
-            plant.get_state_output_port(), plant.get_actuation_input_port())
+            path, plant.get_state_output_port(), plant.get_actuation_input_port())
     else:
         _add_inverse_dynamics_drive(
-            builder, _controller_plant([human_model], gravity), _hermite(time_s, human_q, human_v),
+            builder, _controller_plant([human_model], gravity), path,
             plant.get_state_output_port(system.human),
             plant.get_actuation_input_port(system.human))
         if plant.num_actuated_dofs(system.exo) > 0:
@@ -161,7 +165,7 @@ def build_dynamic_diagram(*, design, mode, settings, exo_centre_mm, time_step_s,
     sample_period_s = float(time_s[1] - time_s[0])
     state_log = LogVectorOutput(plant.get_state_output_port(), builder, sample_period_s)
     diagram = builder.Build()
-    return diagram, system, scene_graph, state_log
+    return diagram, system, scene_graph, state_log, path
 
 
 def strap_stability_limit_s(system: WristExoPlant, plant_context) -> float:
@@ -266,10 +270,8 @@ def _strap_loads_from_states(system, states, time_s, time_step_s):
     for i in range(n):
         plant.SetPositionsAndVelocities(context, states[:, i])
         for k, (bushing, frame_A, frame_C) in enumerate(straps):
-            X_AC = plant.CalcRelativeTransform(context, frame_A, frame_C)
-            loads[k][0][i] = X_AC.translation()
-            loads[k][1][i], loads[k][2][i] = _spatial_force_in_A(
-                system, context, bushing, frame_A, frame_C, R_AC=X_AC.rotation().matrix())
+            loads[k][0][i], loads[k][1][i], loads[k][2][i] = drake_strap_sample(
+                system, context, bushing, frame_A, frame_C)
         for j, joint in enumerate(system.exo_joints):
             exo_angles[i, j] = joint.get_angle(context)
     for k, strap in enumerate(("hand", "forearm")[:len(straps)]):
@@ -310,7 +312,7 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
         time_step_s = settings.time_step_s
     # Land on every output sample: an integer number of steps per sample.
     time_step_s = sample_period_s / np.ceil(sample_period_s / time_step_s - 1e-9)
-    diagram, system, _, state_log = build_dynamic_diagram(
+    diagram, system, _, state_log, path = build_dynamic_diagram(
         design=design, mode=mode, settings=settings, exo_centre_mm=exo_centre_mm,
         time_step_s=time_step_s, motion=motion)
     plant = system.plant
@@ -337,7 +339,9 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
                                                          time_step_s)
     exo_torques = np.zeros_like(exo_angles)
     if mode == "robot-led":
-        exo_torques = _motor_torques(system, states, build_acceleration(system, motion))
+        # Robot-led the path spans every velocity: its second derivative is v_dot.
+        exo_torques = _motor_torques(system, states,
+                                     path.derivative(2).vector_values(motion.time_s))
     diagnostics = {"time_step_s": time_step_s, "stability_limit_s": limit_s,
                    "steps": int(round(end_s / time_step_s))}
     if mode == "human-led":
@@ -345,24 +349,6 @@ def simulate(*, design, mode, settings, exo_centre_mm, motion: WristMotion,
     return EvaluationResult(level="dynamic", hand=hand, forearm=forearm,
                             exo_angles_rad=exo_angles, exo_torques_nm=exo_torques,
                             diagnostics=diagnostics)
-
-
-def build_acceleration(system, motion):
-    """The prescribed generalized accelerations (nv, N): the drives' references."""
-    plant = system.plant
-    accelerations = np.zeros((plant.num_velocities(), motion.samples))
-    paths = [(system.human_joints, _hermite(
-        motion.time_s, np.vstack([motion.d2_mm * 1e-3, motion.rud_rad, motion.fe_rad]),
-        np.vstack([motion.d2_rate_mm_s * 1e-3, motion.rud_rate_rad_s,
-                   motion.fe_rate_rad_s])))]
-    angles = system.design.robot_led_joint_angles(motion.rud_rad, motion.fe_rad)
-    rates = system.design.robot_led_joint_angles(motion.rud_rate_rad_s, motion.fe_rate_rad_s)
-    paths.append((system.exo_joints, _hermite(motion.time_s, angles.T, rates.T)))
-    for joints, path in paths:
-        values = path.derivative(2).vector_values(motion.time_s)
-        for row, joint in enumerate(joints):
-            accelerations[joint.velocity_start()] = values[row]
-    return accelerations
 
 
 def _motor_torques(system, states, accelerations):

@@ -82,11 +82,6 @@ def check_host(host: str, explicit: bool) -> str:
     return host
 
 
-def _rotation_from_vector(v):
-    from misalign.bushing import rotation_from_vector
-    return rotation_from_vector(np.asarray(v, dtype=float)[None])[0]
-
-
 def _up_direction(gravity):
     g = np.asarray(gravity, dtype=float)
     norm = np.linalg.norm(g)
@@ -149,18 +144,11 @@ class StudyScene:
         run = self.run
         if self.system.mode != "human-led":
             return None
+        # Both human-led levels report the floating base's pose per sample.
+        from scipy.spatial.transform import Rotation
         diagnostics = run.result.diagnostics
-        if "base_translation_m" in diagnostics and "base_rotation_vector_rad" in diagnostics:
-            from misalign.bushing import rotation_from_vector
-            return (rotation_from_vector(np.asarray(diagnostics["base_rotation_vector_rad"])),
-                    np.asarray(diagnostics["base_translation_m"]))
-        # Dynamic results carry no base pose: translate the base by the forearm strap's
-        # stretch (its rotation, a few tenths of a degree, is not drawn).
-        p_AC_A = np.asarray(run.result.forearm.displacement_m)
-        R_0ForearmCuff = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
-        p = -p_AC_A @ R_0ForearmCuff.T
-        R = np.broadcast_to(np.eye(3), (len(p), 3, 3))
-        return R, p
+        return (Rotation.from_rotvec(np.asarray(diagnostics["base_rotation_vector_rad"])).as_matrix(),
+                np.asarray(diagnostics["base_translation_m"]))
 
     def sample_index(self, time_s) -> int:
         t = self.run.motion.time_s

@@ -15,7 +15,6 @@ from misalign.evaluation import (EvaluationError, evaluate_kinematic,
 from misalign.motion import WristMotion, wrist_motion
 from misalign.plant import configure_context, set_human_joints
 from misalign.protocol import ProtocolSettings, protocol_trajectory
-from misalign.bushing import rotation_from_vector
 from misalign.quasistatic import equilibrium_at_start, solve_quasi_static
 from misalign.simulation import choose_time_step, simulate
 
@@ -107,7 +106,8 @@ def test_vectorised_kinematic_level_equals_drake_per_sample(robot_led, protocol_
 
 
 def _base_poses(result):
-    R = rotation_from_vector(result.diagnostics["base_rotation_vector_rad"])
+    from scipy.spatial.transform import Rotation
+    R = Rotation.from_rotvec(result.diagnostics["base_rotation_vector_rad"]).as_matrix()
     return [RigidTransform(RotationMatrix(R[i]), p)
             for i, p in enumerate(result.diagnostics["base_translation_m"])]
 
