@@ -1,12 +1,12 @@
 """One study case: a design on a wrist motion, its plant context and what every level shares.
 
 ``prepare_case`` resolves the design's parameters for the study (e.g. an optimised
-centre), takes the cached plant of (design, mount, drive, gravity), writes the study's
-parameters into a fresh context and reads the kinematic tree from it. The levels
+centre), takes the cached plant of (human, design, mount, drive, gravity), writes the
+study's parameters into a fresh context and reads the kinematic tree from it. The levels
 (``kinematic``, ``quasistatic``, ``simulation``) all return a ``PlantTrajectory``: the
 plant's positions, velocities and motor efforts over time, which ``readout`` turns into
-loads. The prescribed part of every state (the human's joints from the motion, the
-driven motors' from the design's drive law) is built here once.
+loads. The prescribed part of every state (the human model's joints from the motion,
+the driven motors' from the design's drive law) is built here once.
 """
 
 from __future__ import annotations
@@ -51,10 +51,30 @@ class StudyCase:
     tree: KinematicTree
     motion: WristMotion
     law: dict
+    # The human model's joints over the motion (joint name -> (positions, rates), SI),
+    # where its centre is at neutral (mm along X0) and at every sample ((N, 3) in {0}).
+    human_law: dict
+    neutral_centre_mm: float
+    human_centre_mm: np.ndarray
 
     @property
     def plant(self):
         return self.system.plant
+
+    @property
+    def human_model(self):
+        return self.system.human_model
+
+    def configure(self, system: WristExoSystem, context):
+        """Write this case's parameters into a context of ``system``: this case's plant
+        or another built from the same models (a simulation's, the viewer's)."""
+        configure_context(system, context, self.settings, self.parameters,
+                          centre_mm=self.centre_mm, neutral_centre_mm=self.neutral_centre_mm)
+
+    @property
+    def centre_offset_mm(self):
+        """(N,) the human's centre minus the exo's fixed centre along X0, mm."""
+        return self.human_centre_mm[:, 0] - self.centre_mm
 
     def prescribed_states(self, *, with_rates=True):
         """(q, v) over the samples: the human's joints from the motion and the driven
@@ -67,10 +87,11 @@ class StudyCase:
         if self.system.floating_base:
             start = self.system.base_body.floating_positions_start()
             q_default[start:start + 7] = [1.0, 0, 0, 0, 0, 0, 0]
-        d2, rud, fe = self.system.human_joints
-        q_columns = [(d2, motion.d2_mm, 1e-3), (rud, motion.rud_rad, 1.0), (fe, motion.fe_rad, 1.0)]
-        v_columns = [(d2, motion.d2_rate_mm_s, 1e-3), (rud, motion.rud_rate_rad_s, 1.0),
-                     (fe, motion.fe_rate_rad_s, 1.0)]
+        q_columns, v_columns = [], []
+        for joint in self.system.human_joints:
+            values, rates = self.human_law[joint.name()]
+            q_columns.append((joint, values, 1.0))
+            v_columns.append((joint, rates, 1.0))
         driven = {int(j.index()) for j in self.system.driven_joints}
         for joint in self.system.motor_joints:
             values, rates = self.law[joint.name()]
@@ -122,10 +143,13 @@ def prepare_case(design, settings, motion: WristMotion, *, d2_model, centre_mm,
 def case_with(design, settings, motion, preparation) -> StudyCase:
     """A case from already resolved parameters (what an optimiser's candidates use)."""
     system = system_for(design, settings.resolved_mount, settings.drive,
-                        settings.gravity_in_forearm_m_s2)
+                        settings.gravity_in_forearm_m_s2, human=settings.human)
     context = system.plant.CreateDefaultContext()
+    neutral_centre_mm = neutral_centre_of(motion, preparation.centre_mm)
     configure_context(system, context, settings, preparation.parameters,
-                      centre_mm=preparation.centre_mm)
+                      centre_mm=preparation.centre_mm, neutral_centre_mm=neutral_centre_mm)
+    human = system.human_model
+    human_law = human.joint_law(motion, neutral_centre_mm=neutral_centre_mm)
     law = design.drive_law(motion, preparation.parameters, centre_mm=preparation.centre_mm,
                            **preparation.law_inputs)
     missing = [j.name() for j in system.motor_joints if j.name() not in law]
@@ -135,4 +159,14 @@ def case_with(design, settings, motion, preparation) -> StudyCase:
     return StudyCase(design=design, settings=settings, parameters=preparation.parameters,
                      centre_mm=preparation.centre_mm, preparation=preparation, system=system,
                      context=context, tree=kinematic_tree(system, context), motion=motion,
-                     law=law)
+                     law=law, human_law=human_law, neutral_centre_mm=neutral_centre_mm,
+                     human_centre_mm=human.centre_path_mm(
+                         motion, neutral_centre_mm=neutral_centre_mm))
+
+
+def neutral_centre_of(motion, exo_centre_mm) -> float:
+    """Where the human's centre sits at neutral (mm along X0): the motion's, or, for a
+    motion made without one, the exo's centre (aligned at neutral)."""
+    if motion.neutral_d2_mm is not None:
+        return float(motion.neutral_d2_mm)
+    return float(exo_centre_mm)

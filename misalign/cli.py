@@ -46,11 +46,20 @@ def design_help() -> str:
                 f"{name}: {design.summary}" for name, design in DESIGNS.items()))
 
 
+def human_help() -> str:
+    from misalign.humans import HUMANS
+    return ("the human wrist model the designs are strapped to: a name, a comma list or "
+            "all (compare the designs against each). " + "; ".join(
+                f"{name}: {human.summary}" for name, human in HUMANS.items()))
+
+
 def add_study_arguments(parser):
     """The flags that define a study (shared by both commands)."""
     from misalign.d2 import D2_MODEL_NAMES
     parser.add_argument("--design", default=None, metavar="NAME[,NAME...]|all|list",
                         help=design_help())
+    parser.add_argument("--human", default=None, metavar="NAME[,NAME...]|all",
+                        help=human_help())
     parser.add_argument(
         "--trajectory", default=None, metavar="CSV",
         help="recorded wrist motion: time_s plus rud_deg/fe_deg (or _rad), optionally "
@@ -139,7 +148,8 @@ def settings_from_arguments(arguments) -> StudySettings:
     """Flags over --config over defaults, validated."""
     settings = load_settings(arguments.config) if arguments.config else StudySettings()
     top = {}
-    for flag in ("design", "trajectory", "columns", "d2_model", "mode", "mount", "level",
+    for flag in ("design", "human", "trajectory", "columns", "d2_model", "mode", "mount",
+                 "level",
                  "lowpass_hz", "neutral_calibration_s", "outside_domain"):
         value = getattr(arguments, flag)
         if value is not None:

@@ -1,13 +1,14 @@
 """The comparison of several cases: one ranked table, a plot and a self-contained report.
 
 Written by ``python -m misalign.study --design all`` (or a comma list, or several d2
-models) into one directory: ``comparison.csv`` (one row per design x d2 model: design,
-d2_model, level, then every scalar metric of summary.json, units in the names; blank
-where a metric does not apply to a design), ``comparison.png`` (peak and RMS hand-strap
-force and displacement per case, and every case's hand-strap force over time),
-``report.html`` (the table, the plots, settings, versions and a one-paragraph reading)
-and each case's own files in ``DIR/<design>/`` (``DIR/<d2 model>/<design>/`` when
-several d2 models are compared).
+models, or several human models) into one directory: ``comparison.csv`` (one row per
+design x human model x d2 model: design, human_model, d2_model, level, then every
+scalar metric of summary.json, units in the names; blank where a metric does not apply
+to a design), ``comparison.png`` (peak and RMS hand-strap force and displacement per
+case, and every case's hand-strap force over time), ``report.html`` (the table, the
+plots, settings, versions and a one-paragraph reading) and each case's own files in
+``DIR/<design>/``, under ``DIR/<d2 model>/`` and ``<human model>/`` when several are
+compared (``DIR/<d2 model>/<human model>/<design>/``).
 """
 
 from __future__ import annotations
@@ -37,12 +38,13 @@ def table_rows(runs):
         for key, value in run.metrics.items():
             if not isinstance(value, dict) and key not in metric_names:
                 metric_names.append(key)
-    columns = ["rank", "design", "d2_model", "level", "mount", "exo_centre_mm", "dof",
+    columns = ["rank", "design", "human_model", "d2_model", "level", "mount", "exo_centre_mm", "dof",
                "motors", "moving_mass_kg"] + metric_names
     rows = []
     for rank, run in enumerate(ranked(runs), start=1):
         facts = run.design.describe(run.case.plant, run.case.system.exo, run.case.parameters)
-        row = {"rank": rank, "design": run.design.name, "d2_model": run.d2_model_name,
+        row = {"rank": rank, "design": run.design.name, "human_model": run.human_name,
+               "d2_model": run.d2_model_name,
                "level": run.level, "mount": run.case.system.mount,
                "exo_centre_mm": run.exo_centre_mm, "dof": facts["dof"],
                "motors": len(facts["motors"]), "moving_mass_kg": facts["moving_mass_kg"]}
@@ -67,7 +69,7 @@ def comparison_csv(runs) -> str:
 
 def format_table(runs) -> str:
     """The ranked table for the terminal."""
-    shown = ["rank", "design", "d2_model", "level", "hand_force_peak_n", "hand_force_rms_n",
+    shown = ["rank", "design", "human_model", "d2_model", "level", "hand_force_peak_n", "hand_force_rms_n",
              "hand_disp_peak_mm", "hand_disp_axial_peak_mm", "forearm_force_peak_n",
              "comfort"]
     columns, rows = table_rows(runs)
@@ -80,8 +82,20 @@ def format_table(runs) -> str:
     return "\n".join(lines)
 
 
-def _label(run, several_d2):
-    return f"{run.design.name} / {run.d2_model_name}" if several_d2 else run.design.name
+def _several(runs):
+    """(several d2 models, several human models) among the runs."""
+    return (len({run.d2_model_name for run in runs}) > 1,
+            len({run.human_name for run in runs}) > 1)
+
+
+def _label(run, several):
+    several_d2, several_humans = several
+    parts = [run.design.name]
+    if several_humans:
+        parts.append(run.human_name)
+    if several_d2:
+        parts.append(run.d2_model_name)
+    return " / ".join(parts)
 
 
 def plot_png(runs) -> bytes:
@@ -89,9 +103,9 @@ def plot_png(runs) -> bytes:
     matplotlib.use("Agg")
     from matplotlib import pyplot
 
-    several_d2 = len({run.d2_model_name for run in runs}) > 1
+    several = _several(runs)
     order = ranked(runs)
-    labels = [_label(run, several_d2) for run in order]
+    labels = [_label(run, several) for run in order]
     figure = pyplot.figure(figsize=(11, 8))
     grid = figure.add_gridspec(2, 2)
     force_axes = figure.add_subplot(grid[0, 0])
@@ -125,21 +139,24 @@ def reading(runs) -> str:
     order = ranked(runs)
     best, worst = order[0], order[-1]
     baseline = next((run for run in runs if run.design.name == "fixed_axis"
-                     and run.d2_model_name == best.d2_model_name), worst)
+                     and run.d2_model_name == best.d2_model_name
+                     and run.human_name == best.human_name), worst)
     ratio = (best.metrics[RANK_BY] / baseline.metrics[RANK_BY]
              if baseline.metrics[RANK_BY] > 0 else float("nan"))
     fallback = sorted({run.design.name for run in runs if run.level != run.settings.level})
     text = (f"On {best.trajectory.source} ({best.motion.samples} samples, {best.settings.mode}, "
-            f"{best.case.system.mount} mount), {best.design.name} loads the hand least: peak "
+            f"{best.case.system.mount} mount), {_label(best, _several(runs))} loads the hand "
+            "least: peak "
             f"hand-strap force {best.metrics[RANK_BY]:.2f} N and displacement "
             f"{best.metrics['hand_disp_peak_mm']:.2f} mm, against "
-            f"{baseline.metrics[RANK_BY]:.2f} N for {baseline.design.name} "
-            f"({100 * ratio:.0f} %); {worst.design.name} loads it most "
+            f"{baseline.metrics[RANK_BY]:.2f} N for {_label(baseline, _several(runs))} "
+            f"({100 * ratio:.0f} %); {_label(worst, _several(runs))} loads it most "
             f"({worst.metrics[RANK_BY]:.2f} N). The misalignment comes from the wrist's "
             f"rotation centre moving by up to {best.metrics['centre_offset_peak_mm']:.2f} mm "
-            f"from the fixed centre under the d2 model {best.d2_model_name}; a design that "
-            "follows or absorbs it removes the load, so the ranking is only as good as that "
-            "model (compare several with --d2-model all).")
+            f"from the fixed centre under the human model {best.human_name} and the d2 "
+            f"model {best.d2_model_name}; a design that follows or absorbs it removes the "
+            "load, so the ranking is only as good as those models (compare several with "
+            "--human all and --d2-model all).")
     if fallback:
         text += (f" {', '.join(fallback)} ran at the quasi-static level: passive joints "
                  "cannot be prescribed kinematically.")
@@ -175,17 +192,20 @@ text-align:right}}th{{background:#eee}}pre{{background:#f6f6f6;padding:1em;font-
 """
 
 
-def case_directory_name(run, several_d2):
-    return f"{run.d2_model_name}/{run.design.name}" if several_d2 else run.design.name
+def case_directory_name(run, several):
+    several_d2, several_humans = several
+    parts = ([run.d2_model_name] if several_d2 else []) + (
+        [run.human_name] if several_humans else []) + [run.design.name]
+    return "/".join(parts)
 
 
 def write_comparison(runs, out_dir):
     """comparison.csv/png, report.html and every case's files, atomically."""
-    several_d2 = len({run.d2_model_name for run in runs}) > 1
+    several = _several(runs)
 
     def fill(staging):
         for run in runs:
-            directory = staging / case_directory_name(run, several_d2)
+            directory = staging / case_directory_name(run, several)
             directory.mkdir(parents=True)
             fill_case_directory(run, directory)
         (staging / "comparison.csv").write_text(comparison_csv(runs))

@@ -45,6 +45,6 @@ def tuning_objective(settings, motion, level="quasi-static"):
     def objective(design, parameters, centre_mm):
         case = case_with(design, settings, motion, Preparation(parameters, centre_mm))
         loads = read_loads(case, evaluate(case, case_level(case, tuning_level, fallback=True)))
-        return study_metrics(motion, loads, settings, centre_mm)
+        return study_metrics(motion, loads, settings, case.centre_offset_mm)
 
     return objective

@@ -76,8 +76,9 @@ def joint_units(joint):
     return ("mm", 1e3, "n") if joint.prismatic else ("deg", 180.0 / np.pi, "nm")
 
 
-def study_metrics(motion: WristMotion, loads: Loads, settings, exo_centre_mm):
-    """Scalar metrics of one run (units in the names)."""
+def study_metrics(motion: WristMotion, loads: Loads, settings, centre_offset_mm):
+    """Scalar metrics of one run (units in the names). ``centre_offset_mm``: (N,) the
+    human model's centre minus the exo's centre along X0 (``StudyCase.centre_offset_mm``)."""
     hand, forearm = loads.hand, loads.forearm
     hand_disp_mm = 1e3 * np.linalg.norm(hand.displacement_m, axis=1)
     hand_force_n = np.linalg.norm(hand.force_n, axis=1)
@@ -90,7 +91,7 @@ def study_metrics(motion: WristMotion, loads: Loads, settings, exo_centre_mm):
     peaks = {key: float(values.max()) for key, values in stresses.items()}
     outside = getattr(motion, "d2_outside_domain", None)
     metrics = {
-        "centre_offset_peak_mm": _peak(motion.d2_mm - exo_centre_mm),
+        "centre_offset_peak_mm": _peak(np.asarray(centre_offset_mm, dtype=float)),
         # Samples the d2 model evaluated outside its domain of validity (clamped or
         # extrapolated: see --outside-domain); 0 for a measured d2.
         "d2_outside_domain_fraction": (float(np.mean(outside)) if outside is not None

@@ -27,6 +27,10 @@ class WristMotion:
     # measured), and the model's evaluation (misalign.d2.D2Evaluation) behind them.
     d2_outside_domain: np.ndarray | None = None
     d2_evaluation: object = None
+    # Where the wrist's centre is at the neutral posture (both angles 0), mm along X0:
+    # the d2 model's d2(0, 0) (for a measured d2, at the sample nearest neutral). Human
+    # models put their hand there, and an exo "aligned at neutral" its centre.
+    neutral_d2_mm: float | None = None
 
     @property
     def samples(self):
@@ -71,8 +75,14 @@ def wrist_motion(time_s, rud_rad, fe_rad, *, d2_model=None, d2_mm=None,
         d2_mm = np.array(evaluation.d2_mm, dtype=float)
         outside = np.array(evaluation.outside_domain, dtype=bool)
         source = getattr(d2_model, "name", type(d2_model).__name__)
+    if d2_model is not None:
+        neutral_d2_mm = float(np.asarray(d2_model(np.zeros(1), np.zeros(1)), dtype=float)[0])
+    else:
+        nearest = int(np.argmin(np.hypot(rud_rad, fe_rad))) if len(d2_mm) else 0
+        neutral_d2_mm = float(d2_mm[nearest]) if len(d2_mm) else 0.0
     return WristMotion(time_s=time_s, d2_mm=d2_mm, rud_rad=rud_rad, fe_rad=fe_rad,
                        d2_rate_mm_s=signal_rate(d2_mm, time_s),
                        rud_rate_rad_s=signal_rate(rud_rad, time_s),
                        fe_rate_rad_s=signal_rate(fe_rad, time_s), d2_source=source,
-                       d2_outside_domain=outside, d2_evaluation=evaluation)
+                       d2_outside_domain=outside, d2_evaluation=evaluation,
+                       neutral_d2_mm=neutral_d2_mm)

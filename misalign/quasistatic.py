@@ -101,8 +101,11 @@ def case_at_first_sample(case: StudyCase) -> StudyCase:
         name: np.asarray(getattr(motion, name))[:1] for name in
         ("time_s", "d2_mm", "rud_rad", "fe_rad", "d2_rate_mm_s", "rud_rate_rad_s",
          "fe_rate_rad_s")}, d2_outside_domain=None, d2_evaluation=None)
-    law = {name: (values[:1], rates[:1]) for name, (values, rates) in case.law.items()}
-    return dataclasses.replace(case, motion=first_motion, law=law)
+    def first(law):
+        return {name: (values[:1], rates[:1]) for name, (values, rates) in law.items()}
+    return dataclasses.replace(case, motion=first_motion, law=first(case.law),
+                               human_law=first(case.human_law),
+                               human_centre_mm=case.human_centre_mm[:1])
 
 
 __all__ = ["EvaluationError", "solve_quasi_static", "equilibrium_at_start", "MOMENT_SCALE_M",

@@ -20,8 +20,9 @@ from misalign.metrics import cuff_pressure_kpa, cuff_shear_kpa, joint_units
 AXES = ("axial", "normal", "lateral")
 
 
-def timeseries_columns(motion, loads, settings, exo_centre_mm):
-    """Ordered mapping column name -> (N,) array, units in the names."""
+def timeseries_columns(motion, loads, settings, centre_offset_mm):
+    """Ordered mapping column name -> (N,) array, units in the names.
+    ``centre_offset_mm``: the human model's centre minus the exo's along X0."""
     columns = {
         "time_s": motion.time_s,
         "rud_deg": np.degrees(motion.rud_rad),
@@ -30,7 +31,7 @@ def timeseries_columns(motion, loads, settings, exo_centre_mm):
         # 1 where the d2 model was evaluated outside its domain (clamped or extrapolated).
         "d2_outside_domain": (np.zeros(len(motion.time_s)) if motion.d2_outside_domain is None
                               else motion.d2_outside_domain.astype(float)),
-        "centre_offset_mm": motion.d2_mm - exo_centre_mm,
+        "centre_offset_mm": np.asarray(centre_offset_mm, dtype=float),
     }
     for strap_name, strap_loads, strap in (("hand", loads.hand, settings.hand_strap),
                                            ("forearm", loads.forearm, settings.forearm_strap)):

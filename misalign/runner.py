@@ -3,7 +3,7 @@
 The library behind ``python -m misalign.study`` and ``python -m misalign.view`` (they
 only parse arguments and report errors; see ``misalign.cli``). A study is one or more
 cases: every selected design on the same trajectory and settings, for every selected
-d2 model. ``run_study`` returns the cases; ``write_study`` writes one case's files,
+d2 model and human model. ``run_study`` returns the cases; ``write_study`` writes one case's files,
 ``misalign.comparison`` the comparison of several.
 """
 
@@ -64,6 +64,10 @@ class StudyRun:
     def exo_centre_mm(self):
         return self.case.centre_mm
 
+    @property
+    def human_name(self):
+        return self.case.human_model.name
+
 
 def versions():
     import importlib.metadata
@@ -84,6 +88,18 @@ def selected_designs(selection: str):
     if unknown or not names:
         raise StudyError(f"unknown design {', '.join(unknown) or repr(selection)} "
                          f"(known: {', '.join(DESIGNS)}, or all)")
+    return list(dict.fromkeys(names))
+
+
+def selected_humans(selection: str):
+    """Human model names from "all", a name, or a comma list (order kept, no repeats)."""
+    from misalign.humans import HUMANS
+    names = list(HUMANS) if selection.strip() == "all" else [
+        name.strip() for name in selection.split(",") if name.strip()]
+    unknown = [name for name in names if name not in HUMANS]
+    if unknown or not names:
+        raise StudyError(f"unknown human model {', '.join(unknown) or repr(selection)} "
+                         f"(known: {', '.join(HUMANS)}, or all)")
     return list(dict.fromkeys(names))
 
 
@@ -150,7 +166,7 @@ def prepare_motion(settings: StudySettings, trajectory: Trajectory, d2_model_nam
         centre_mm = settings.exo.centre_mm
     else:
         # Aligned at neutral: where the wrist's centre is with both angles zero.
-        centre_mm = float(np.asarray(d2_model(np.zeros(1), np.zeros(1)))[0])
+        centre_mm = motion.neutral_d2_mm
     return motion, centre_mm, d2_model, getattr(d2_model, "name", name)
 
 
@@ -170,7 +186,7 @@ def run_case(settings: StudySettings, design, trajectory: Trajectory, *, d2_mode
         for note in case.preparation.notes:
             report(note)
     loads = read_loads(case, plant_trajectory)
-    metrics = study_metrics(motion, loads, settings, case.centre_mm)
+    metrics = study_metrics(motion, loads, settings, case.centre_offset_mm)
     _refuse_non_finite(design, level, motion, loads, metrics)
     d2_facts = {}
     if motion.d2_evaluation is not None:
@@ -211,7 +227,8 @@ def run_study(settings: StudySettings, report=None, *, fallback=False) -> list:
     validate(settings)
     designs = [design_by_name(name) for name in selected_designs(settings.design)]
     d2_names = selected_d2_models(settings.d2_model)
-    comparison = (fallback or len(designs) > 1 or len(d2_names) > 1
+    humans = selected_humans(settings.human)
+    comparison = (fallback or len(designs) > 1 or len(d2_names) > 1 or len(humans) > 1
                   or settings.d2_model.strip() == "all")
     # Everything that can be refused is checked before any note or any case runs.
     for name in d2_names:
@@ -242,10 +259,12 @@ def run_study(settings: StudySettings, report=None, *, fallback=False) -> list:
                f"{', '.join(d.name for d in passive)} run(s) at the quasi-static level instead")
     runs = []
     for d2_name in d2_names:
-        case_settings = dataclasses.replace(settings, d2_model=d2_name)
-        for design in designs:
-            runs.append(run_case(case_settings, design, trajectory, d2_model_name=d2_name,
-                                 fallback=comparison, report=report))
+        for human in humans:
+            case_settings = dataclasses.replace(settings, d2_model=d2_name, human=human)
+            for design in designs:
+                runs.append(run_case(case_settings, design, trajectory,
+                                     d2_model_name=d2_name, fallback=comparison,
+                                     report=report))
     return runs
 
 
@@ -303,6 +322,10 @@ def summary_of(run: StudyRun) -> dict:
         "mount": case.system.mount,
         "drive": case.system.drive,
         "level": run.level,
+        "human_model": run.human_name,
+        "human_model_summary": case.human_model.summary,
+        "human_model_facts": case.human_model.facts(
+            run.motion, neutral_centre_mm=case.neutral_centre_mm),
         "d2_model": run.d2_model_name,
         "d2_source": run.motion.d2_source,
         "d2_model_facts": run.d2_facts,
@@ -322,12 +345,13 @@ def summary_of(run: StudyRun) -> dict:
 
 def plot_title(run: StudyRun) -> str:
     return (f"{run.design.name}, {run.settings.mode} ({run.case.system.mount} mount), "
-            f"{run.level}; d2 model {run.d2_model_name}")
+            f"{run.level}; human {run.human_name}, d2 model {run.d2_model_name}")
 
 
 def fill_case_directory(run: StudyRun, directory):
     from misalign.report import timeseries_columns, write_case_files
-    columns = timeseries_columns(run.motion, run.loads, run.settings, run.exo_centre_mm)
+    columns = timeseries_columns(run.motion, run.loads, run.settings,
+                                 run.case.centre_offset_mm)
     write_case_files(directory, columns=columns, summary=summary_of(run),
                      plot_title=plot_title(run))
 
@@ -342,7 +366,8 @@ def format_metrics(run: StudyRun) -> str:
     rows = [(key, value) for key, value in run.metrics.items() if not isinstance(value, dict)]
     width = max(len(key) for key, _ in rows)
     lines = [f"misalign study: {run.design.name}, {run.settings.mode} "
-             f"({run.case.system.mount} mount), {run.level}, d2 model {run.d2_model_name}, "
+             f"({run.case.system.mount} mount), {run.level}, human {run.human_name}, "
+             f"d2 model {run.d2_model_name}, "
              f"{run.motion.samples} samples, exo centre {run.exo_centre_mm:.2f} mm"]
     for key, value in rows:
         text = f"{value:10.4f}" if isinstance(value, float) else f"{value:>10}"

@@ -177,6 +177,10 @@ class StudySettings:
     # Overrides the mode's mount of the exo base: "rigid" or "strapped".
     mount: str | None = None
     level: str = "kinematic"
+    # The human wrist model (misalign.humans): "yu_xu" (the paper's sliding centre),
+    # "two_row" (OpenSim's radiocarpal + midcarpal rows) or "fixed_pivot" (one fixed
+    # centre); a comma list or "all" compares the designs against each.
+    human: str = "yu_xu"
     # A name from misalign.d2.D2_MODEL_NAMES or the path of a fit JSON.
     d2_model: str = "published-extension-positive"
     # None: the shipped synthetic protocol trial.
@@ -378,6 +382,13 @@ def validate(settings: StudySettings, where="settings"):
     if settings.outside_domain not in OUTSIDE_DOMAIN_POLICIES:
         raise SettingsError(f"{where}: field outside_domain must be one of "
                             f"{', '.join(OUTSIDE_DOMAIN_POLICIES)}, got {settings.outside_domain!r}")
+    from misalign.humans import HUMANS
+    humans = [name.strip() for name in settings.human.split(",")]
+    if settings.human.strip() != "all" and (not all(humans)
+                                           or any(n not in HUMANS for n in humans)):
+        raise SettingsError(f"{where}: field human (--human) must be one of "
+                            f"{', '.join(HUMANS)}, a comma list of them or all, got "
+                            f"{settings.human!r}")
     if settings.level not in LEVELS:
         raise SettingsError(f"{where}: field level must be one of {', '.join(LEVELS)}, "
                             f"got {settings.level!r}")

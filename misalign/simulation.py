@@ -34,7 +34,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from misalign.case import EvaluationError, PlantTrajectory, StudyCase
 from misalign.quasistatic import equilibrium_at_start
 from misalign.readout import read_loads
-from misalign.system import actuator_index, add_wrist_and_exo, configure_context
+from misalign.system import actuator_index, add_wrist_and_exo
 
 # Reflected inertia of a prescribed joint, per unit of its own mass-matrix diagonal:
 # with kp = 1e4 s^-2 a 1 N m strap moment on the hand (M_dd ~ 4e-3 kg m^2) then moves
@@ -246,10 +246,11 @@ def simulate(case: StudyCase, *, check_stability=True, report=None) -> PlantTraj
         use_sampled_output_ports=False), builder)
     simulated = add_wrist_and_exo(plant, design=case.design, mount=system.mount,
                                   drive=system.drive,
-                                  gravity_m_s2=settings.gravity_in_forearm_m_s2)
+                                  gravity_m_s2=settings.gravity_in_forearm_m_s2,
+                                  human_model=system.human_model)
     path = prescribed_path(case)
     probe = plant.CreateDefaultContext()
-    configure_context(simulated, probe, settings, case.parameters, centre_mm=case.centre_mm)
+    case.configure(simulated, probe)
     plant.SetPositions(probe, initial)
     inertias = _heavy_inertias(simulated, probe)
     _drive(builder, simulated, path, inertias)
@@ -258,7 +259,7 @@ def simulate(case: StudyCase, *, check_stability=True, report=None) -> PlantTraj
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()
     context = plant.GetMyMutableContextFromRoot(root)
-    configure_context(simulated, context, settings, case.parameters, centre_mm=case.centre_mm)
+    case.configure(simulated, context)
     _make_prescribed_heavy(simulated, context, inertias)
     plant.SetPositions(context, initial)
     plant.SetVelocities(context, case.prescribed_states()[1][0])

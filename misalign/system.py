@@ -1,9 +1,9 @@
 """The Drake MultibodyPlant of a human wrist strapped to an exoskeleton design.
 
-The human model (``models/human_wrist.sdf``) is the paper's chain: the forearm welded to
-the world (the world frame *is* the paper's {0}), a prismatic d2 along X0, revolute RUD
-and FE, the hand. A design's model (its SDF in ``models/``) is added beside it and the
-two are joined by compliant cuffs, ``LinearBushingRollPitchYaw`` force elements between
+The human is one of ``misalign.humans``' models (default ``yu_xu``, the paper's chain in
+``models/human_wrist.sdf``: a prismatic d2 along X0, revolute RUD and FE, the hand), its
+forearm welded to the world (the world frame *is* the paper's {0}). A design's model
+(its SDF in ``models/``) is added beside it and the two are joined by compliant cuffs, ``LinearBushingRollPitchYaw`` force elements between
 an exo cuff frame (A) and the limb's cuff frame (C). Two orthogonal choices shape the
 plant:
 
@@ -23,7 +23,7 @@ strap; optional ``centre`` (the exo's joint centre, drawn by the viewer). Everyt
 study varies (a4, cuff places, strap stiffness and damping, masses, centre, springs,
 joint damping, rotor inertia) is a plant parameter written into a context by
 ``configure_context``; the files are never edited per study, and one plant per
-(design, mount, drive, gravity) serves every study (``system_for`` caches them).
+(human, design, mount, drive, gravity) serves every study (``system_for`` caches them).
 """
 
 from __future__ import annotations
@@ -41,8 +41,6 @@ from pydrake.multibody.tree import (JointActuatorIndex, LinearBushingRollPitchYa
 
 from misalign.settings import MOUNTS
 
-HUMAN_MODEL_URL = "package://misalign/human_wrist.sdf"
-HUMAN_JOINT_NAMES = ("d2", "rud", "fe")
 DRIVES = ("driven", "passive")
 
 # The cuff frames turn the body axes so that X runs along the limb, Y is volar
@@ -74,6 +72,8 @@ class WristExoSystem:
 
     plant: MultibodyPlant
     design: object
+    # The human model (a misalign.humans.HumanModel); ``human`` is its model instance.
+    human_model: object
     mount: str
     drive: str
     human: object
@@ -124,21 +124,25 @@ def _add_strap(plant, frame_A, frame_C):
 
 
 def add_wrist_and_exo(plant: MultibodyPlant, *, design, mount: str, drive: str,
-                      gravity_m_s2=(0.0, 9.81, 0.0)) -> WristExoSystem:
-    """Parse the human and the design into ``plant``, mount and strap them, finalize."""
+                      gravity_m_s2=(0.0, 9.81, 0.0), human_model=None) -> WristExoSystem:
+    """Parse the human (default: the paper's chain) and the design into ``plant``, mount
+    and strap them, finalize."""
+    if human_model is None:
+        from misalign.humans import DEFAULT_HUMAN, human_by_name
+        human_model = human_by_name(DEFAULT_HUMAN)
     if mount not in MOUNTS:
         raise ValueError(f"mount must be one of {', '.join(MOUNTS)}, got {mount!r}")
     if drive not in DRIVES:
         raise ValueError(f"drive must be one of {', '.join(DRIVES)}, got {drive!r}")
     parser = make_parser(plant)
-    (human,) = parser.AddModels(url=HUMAN_MODEL_URL)
+    (human,) = parser.AddModels(url=human_model.model_url)
     (exo,) = parser.AddModels(url=design.model_url)
     forearm = plant.GetBodyByName("forearm", human)
     plant.WeldFrames(plant.world_frame(), forearm.body_frame())
     base = plant.GetBodyByName(design.base_body, exo)
     if mount == "rigid":
         plant.WeldFrames(forearm.body_frame(), base.body_frame())
-    human_joints = tuple(plant.GetJointByName(name, human) for name in HUMAN_JOINT_NAMES)
+    human_joints = tuple(plant.GetJointByName(name, human) for name in human_model.joint_names)
     exo_joints = tuple(plant.get_joint(index) for index in plant.GetJointIndices(exo)
                        if isinstance(plant.get_joint(index), (RevoluteJoint, PrismaticJoint)))
     frames = {
@@ -146,11 +150,12 @@ def add_wrist_and_exo(plant: MultibodyPlant, *, design, mount: str, drive: str,
         "human_forearm_cuff": plant.GetFrameByName("forearm_cuff", human),
         "fingertip": plant.GetFrameByName("fingertip", human),
         "hand": plant.GetBodyByName("hand", human).body_frame(),
-        "carpus": plant.GetBodyByName("carpus", human).body_frame(),
         "exo_hand_cuff": plant.GetFrameByName("hand_cuff", exo),
         "exo_forearm_cuff": plant.GetFrameByName("forearm_cuff", exo),
         "exo_base": base.body_frame(),
     }
+    if plant.HasBodyNamed("carpus", human):
+        frames["carpus"] = plant.GetBodyByName("carpus", human).body_frame()
     if plant.HasFrameNamed("centre", exo):
         frames["exo_centre"] = plant.GetFrameByName("centre", exo)
     hand_strap = _add_strap(plant, frames["exo_hand_cuff"], frames["human_hand_cuff"])
@@ -164,24 +169,28 @@ def add_wrist_and_exo(plant: MultibodyPlant, *, design, mount: str, drive: str,
     actuated = {int(plant.get_joint_actuator(index).joint().index())
                 for index in plant.GetJointActuatorIndices(exo)}
     motor_joints = tuple(j for j in exo_joints if int(j.index()) in actuated)
-    return WristExoSystem(plant=plant, design=design, mount=mount, drive=drive, human=human,
+    return WristExoSystem(plant=plant, design=design, human_model=human_model, mount=mount,
+                          drive=drive, human=human,
                           exo=exo, human_joints=human_joints, exo_joints=exo_joints,
                           motor_joints=motor_joints, hand_strap=hand_strap,
                           forearm_strap=forearm_strap, frames=frames, base_body=base)
 
 
 @functools.lru_cache(maxsize=64)
-def _cached_system(design_name, mount, drive, gravity):
+def _cached_system(design_name, mount, drive, gravity, human_name):
     from misalign.designs import design_by_name
+    from misalign.humans import human_by_name
     return add_wrist_and_exo(MultibodyPlant(0.0), design=design_by_name(design_name),
-                             mount=mount, drive=drive, gravity_m_s2=gravity)
+                             mount=mount, drive=drive, gravity_m_s2=gravity,
+                             human_model=human_by_name(human_name))
 
 
-def system_for(design, mount, drive, gravity_m_s2) -> WristExoSystem:
-    """One continuous plant per (design, mount, drive, gravity), built once and reused:
-    studies write their parameters into a context of it."""
+def system_for(design, mount, drive, gravity_m_s2, human="yu_xu") -> WristExoSystem:
+    """One continuous plant per (human, design, mount, drive, gravity), built once and
+    reused: studies write their parameters into a context of it. ``human`` is a
+    ``misalign.humans`` name."""
     return _cached_system(design.name, mount, drive,
-                          tuple(float(g) for g in gravity_m_s2))
+                          tuple(float(g) for g in gravity_m_s2), human)
 
 
 def _set_strap(bushing, context, strap):
@@ -192,16 +201,15 @@ def _set_strap(bushing, context, strap):
 
 
 def configure_context(system: WristExoSystem, context, settings, parameters, *,
-                      centre_mm: float):
+                      centre_mm: float, neutral_centre_mm: float):
     """Write a study's geometry, straps, masses and the design's parameters into a plant
-    context (plant parameters; nothing is rebuilt)."""
+    context (plant parameters; nothing is rebuilt). ``neutral_centre_mm`` is where the
+    wrist's centre sits at neutral (the d2 model's d2(0, 0)): the human model puts its
+    hand there, ``centre_mm`` is the exo's joint centre."""
     anthropometry = settings.anthropometry
     m = 1e-3
-    system.frames["fingertip"].SetPoseInParentFrame(context, cuff_pose(anthropometry.a4_mm * m))
-    system.frames["human_hand_cuff"].SetPoseInParentFrame(
-        context, cuff_pose(anthropometry.hand_cuff_mm * m))
-    system.frames["human_forearm_cuff"].SetPoseInParentFrame(
-        context, cuff_pose(-anthropometry.forearm_cuff_mm * m))
+    system.human_model.configure_context(system.plant, system.human, context, anthropometry,
+                                         neutral_centre_mm=neutral_centre_mm)
     system.frames["exo_forearm_cuff"].SetPoseInParentFrame(
         context, cuff_pose(-anthropometry.forearm_cuff_mm * m))
     _set_strap(system.hand_strap, context, settings.hand_strap)

@@ -175,7 +175,8 @@ def test_tuned_centre_is_never_worse_than_aligned(motion, objective, key, mode):
 
     def metrics(case):
         trajectory = solve_quasi_static(case)
-        return study_metrics(motion, read_loads(case, trajectory), settings, case.centre_mm)
+        return study_metrics(motion, read_loads(case, trajectory), settings,
+                             case.centre_offset_mm)
 
     tuned_value, fixed_value = metrics(tuned)[key], metrics(fixed)[key]
     assert tuned_value <= fixed_value
