@@ -24,6 +24,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from misalign.ranges import bounded, range_violation
+
 
 class SettingsError(ValueError):
     """A settings file or value is wrong; the message names the file and the field."""
@@ -34,11 +36,14 @@ class Anthropometry:
     """Hand and cuff geometry of the subject, in millimetres."""
 
     # Rotation centre (O4) to the middle fingertip (O5): the paper's a4.
-    a4_mm: float = 180.0
+    a4_mm: float = bounded(180.0, 120.0, 260.0, unit="mm", flag="--a4-mm",
+                           why="adult hands, wrist centre to middle fingertip")
     # Rotation centre to the hand cuff's centre, along the hand (over the metacarpals).
-    hand_cuff_mm: float = 60.0
+    hand_cuff_mm: float = bounded(60.0, 10.0, 200.0, unit="mm",
+                                  why="on the hand, and less than a4_mm")
     # The paper's {0} (radius, lunate fossa) to the forearm cuff's centre, proximally.
-    forearm_cuff_mm: float = 80.0
+    forearm_cuff_mm: float = bounded(80.0, 10.0, 300.0, unit="mm",
+                                     why="on the forearm (about 250 mm long)")
 
 
 @dataclass(frozen=True)
@@ -49,23 +54,34 @@ class StrapSettings:
     positive), Z radial-ulnar (lateral, radial positive).
     """
 
-    axial_stiffness_n_per_mm: float = 2.1
-    transverse_stiffness_n_per_mm: float = 4.5
-    torsion_stiffness_nm_per_deg: float = 0.03
-    bending_stiffness_nm_per_deg: float = 0.2
+    # Published interface stiffnesses span 0.22 (Schiele 2008) to 4.5 N/mm (Schiebl
+    # 2025); the range allows a tenth of the softest to twenty times the stiffest.
+    axial_stiffness_n_per_mm: float = bounded(2.1, 0.01, 100.0, unit="N/mm",
+                                              why="soft padding to a rigid clamp")
+    transverse_stiffness_n_per_mm: float = bounded(4.5, 0.01, 100.0, unit="N/mm",
+                                                   why="soft padding to a rigid clamp")
+    torsion_stiffness_nm_per_deg: float = bounded(0.03, 1e-4, 10.0, unit="N m/deg",
+                                                  why="about the limb's long axis")
+    bending_stiffness_nm_per_deg: float = bounded(0.2, 1e-4, 10.0, unit="N m/deg",
+                                                  why="about the cuff's other two axes")
     # Damping of soft tissue and strap padding: about a third of critical for a
     # 0.3 kg device part on the transverse stiffness.
-    axial_damping_n_s_per_mm: float = 0.02
-    transverse_damping_n_s_per_mm: float = 0.02
-    torsion_damping_nm_s_per_deg: float = 0.0002
-    bending_damping_nm_s_per_deg: float = 0.001
+    axial_damping_n_s_per_mm: float = bounded(0.02, 0.0, 10.0, unit="N s/mm",
+                                              why="0: undamped; 10: far past critical")
+    transverse_damping_n_s_per_mm: float = bounded(0.02, 0.0, 10.0, unit="N s/mm",
+                                                   why="0: undamped; 10: far past critical")
+    torsion_damping_nm_s_per_deg: float = bounded(0.0002, 0.0, 1.0, unit="N m s/deg",
+                                                  why="0: undamped")
+    bending_damping_nm_s_per_deg: float = bounded(0.001, 0.0, 1.0, unit="N m s/deg",
+                                                  why="0: undamped")
     # Skin area that carries the strap's force, cm^2: cuff width x the loaded part of
     # its circumference, 3 cm x 8 cm by default. Pressure is the normal (palmar-dorsal)
     # force over it, shear stress the in-plane (axial and lateral) force over the same
     # area, both taken as uniform (mean) stresses: peaks under the padding's edges are
     # higher. For shear this is the conservative reading: a strap that grips all round
     # spreads its axial force over up to its whole circumference (3 cm x ~17 cm).
-    contact_area_cm2: float = 24.0
+    contact_area_cm2: float = bounded(24.0, 1.0, 500.0, unit="cm^2",
+                                      why="a finger-wide band to a whole forearm sleeve")
 
     def force_stiffness_n_per_m(self):
         """[kx, ky, kz] in N/m, in the cuff frame."""
@@ -106,18 +122,22 @@ class ComfortSettings:
 
     # Schiele, IROS 2009 (arm exoskeleton): attachment pressure rated comfortable
     # within 10-30 mmHg, best at 20 mmHg (2.7 kPa); 4.0 kPa is 30 mmHg, the top of it.
-    pressure_discomfort_kpa: float = 4.0
+    pressure_discomfort_kpa: float = bounded(4.0, 0.1, 500.0, unit="kPa",
+                                             why="skin-load thresholds; pain above discomfort")
     # Kozinc, Babic & Sarabon, Appl. Ergon. 93:103379, 2021: pain threshold through a
     # 20 cm^2 surface at the thigh, 34.6 N (women's mean; men 89.3 N = 44.7 kPa).
-    pressure_pain_kpa: float = 17.3
+    pressure_pain_kpa: float = bounded(17.3, 0.1, 500.0, unit="kPa",
+                                       why="skin-load thresholds; pain above discomfort")
     # No skin-shear discomfort threshold was found. 3.1 kPa is the shear stress that
     # lowered the skin's ischaemic cut-off pressure from 11.6 to 8.7 kPa (Goossens et
     # al., Clin. Physiol. 14:111, 1994): a measured effect on skin, not a sensation.
-    shear_discomfort_kpa: float = 3.1
+    shear_discomfort_kpa: float = bounded(3.1, 0.1, 500.0, unit="kPa",
+                                          why="skin-load thresholds; pain above discomfort")
     # No skin-shear pain threshold was found: the pressure pain threshold, since shear
     # reduced skin blood flow as normal force does, in proportion to the resultant
     # (Zhang, Turner-Smith & Roberts, Proc. IMechE H 208:217, 1994).
-    shear_pain_kpa: float = 17.3
+    shear_pain_kpa: float = bounded(17.3, 0.1, 500.0, unit="kPa",
+                                    why="skin-load thresholds; pain above discomfort")
 
     def thresholds_kpa(self):
         """{"pressure": {"discomfort": .., "pain": ..}, "shear": {...}}."""
@@ -158,11 +178,15 @@ class ExoSettings:
 
     # Joint centre along the forearm axis X0, in mm from {0}. None: where the d2 model
     # puts the human centre at the neutral posture (aligned at neutral).
-    centre_mm: float | None = None
+    centre_mm: float | None = bounded(None, -10.0, 50.0, unit="mm", flag="--exo-centre-mm",
+                                      why="the wrist centre's plausible range widened by "
+                                          "10 mm for deliberate offsets")
     # Viscous losses of each motor joint (driven or back-driven), N m s/rad.
-    joint_damping_nm_s_per_rad: float = 0.0
+    joint_damping_nm_s_per_rad: float = bounded(0.0, 0.0, 10.0, unit="N m s/rad",
+                                                why="a back-driven geared motor")
     # Reflected rotor inertia per motor joint (a geared motor left in the device).
-    joint_rotor_inertia_kg_m2: float = 0.0
+    joint_rotor_inertia_kg_m2: float = bounded(0.0, 0.0, 0.1, unit="kg m^2",
+                                               why="a geared motor's reflected inertia")
 
 
 @dataclass(frozen=True)
@@ -186,12 +210,22 @@ class StudySettings:
     # None: the shipped synthetic protocol trial.
     trajectory: str | None = None
     columns: str | None = None
-    sample_rate_hz: float = 100.0
+    sample_rate_hz: float = bounded(100.0, 1.0, 2000.0, unit="Hz",
+                                    why="wrist motion has no content above ~20 Hz; "
+                                        "motion capture records at up to ~1 kHz")
     # Fingertip-pose recordings in the Leap sensor frame {L}: the sensor origin in {0}
     # (the paper's p_0Lorg, mm). None: poses are already in {0}.
-    sensor_origin_mm: tuple[float, float, float] | None = None
-    lowpass_hz: float | None = None
-    neutral_calibration_s: float | None = None
+    sensor_origin_mm: tuple[float, float, float] | None = bounded(
+        None, -2000.0, 2000.0, unit="mm", flag="--sensor-origin-mm",
+        why="each component: a sensor within arm's reach")
+    # Zero-phase low-pass cutoff; the trajectory stage also needs it below the Nyquist
+    # frequency and above one period per recording.
+    lowpass_hz: float | None = bounded(None, 1e-3, 1000.0, unit="Hz", flag="--lowpass-hz",
+                                       why="below Nyquist and above one period per "
+                                           "recording, checked on the recording")
+    neutral_calibration_s: float | None = bounded(
+        None, 1e-3, 3600.0, unit="s", flag="--neutral-calibration-s",
+        why="a rest period at the start, shorter than the recording")
     # Samples whose angles lie outside the d2 model's domain of validity: "clamp" (the
     # model at the nearest point of its domain, marked), "refuse" or "extrapolate" (the
     # model as it is, marked). A d2 outside the plausible range is refused in any case.
@@ -202,10 +236,12 @@ class StudySettings:
     # Gravity in the forearm frame {0}, m/s^2: an explicit vector, which wins over the
     # posture. None (default): the posture's vector. Read it after construction: it is
     # always the vector in use.
-    gravity_in_forearm_m_s2: tuple[float, float, float] | None = None
+    gravity_in_forearm_m_s2: tuple[float, float, float] | None = bounded(
+        None, -30.0, 30.0, unit="m/s^2", why="each component: up to 3 g")
     # Dynamic level: None picks a step from the strap stability limit.
-    time_step_s: float | None = None
-    seed: int = 0
+    time_step_s: float | None = bounded(None, 1e-5, 0.1, unit="s",
+                                        why="below 1e-5 s a dynamic run takes hours")
+    seed: int = bounded(0, 0, 2**32 - 1, why="numpy's seed range")
     anthropometry: Anthropometry = field(default_factory=Anthropometry)
     hand_strap: StrapSettings = field(default_factory=StrapSettings)
     forearm_strap: StrapSettings = field(default_factory=StrapSettings)
@@ -256,16 +292,6 @@ MODES = ("robot-led", "human-led")
 MODE_DRIVE_MOUNT = {"robot-led": ("driven", "rigid"), "human-led": ("passive", "strapped")}
 MOUNTS = ("rigid", "strapped")
 LEVELS = ("kinematic", "quasi-static", "dynamic")
-# Sample rates a study resamples to (Hz): wrist motion has no content above ~20 Hz,
-# motion capture records at up to ~1 kHz.
-SAMPLE_RATE_RANGE_HZ = (1.0, 2000.0)
-# The smallest dynamic time step asked for (s): 1e-5 s is 4e6 steps for a 40 s trial.
-MIN_TIME_STEP_S = 1e-5
-# The skin a strap can load (cm^2): a finger-wide band to a whole forearm sleeve.
-CONTACT_AREA_RANGE_CM2 = (1.0, 500.0)
-# Where an exo's joint centre can be aligned along X0 (mm): the plausible range of the
-# wrist's centre (misalign.d2.PLAUSIBLE_D2_MM) widened by 10 mm for deliberate offsets.
-EXO_CENTRE_RANGE_MM = (-10.0, 50.0)
 # As misalign.d2.POLICIES (not imported: the settings stay free of the model code).
 OUTSIDE_DOMAIN_POLICIES = ("clamp", "refuse", "extrapolate")
 # Fields that moved out of [exo] into each design's own table.
@@ -381,7 +407,8 @@ def validate(settings: StudySettings, where="settings"):
                             f"got {settings.mount!r}")
     if settings.outside_domain not in OUTSIDE_DOMAIN_POLICIES:
         raise SettingsError(f"{where}: field outside_domain must be one of "
-                            f"{', '.join(OUTSIDE_DOMAIN_POLICIES)}, got {settings.outside_domain!r}")
+                            f"{', '.join(OUTSIDE_DOMAIN_POLICIES)}, "
+                            f"got {settings.outside_domain!r}")
     from misalign.humans import HUMANS
     humans = [name.strip() for name in settings.human.split(",")]
     if settings.human.strip() != "all" and (not all(humans)
@@ -400,69 +427,27 @@ def validate(settings: StudySettings, where="settings"):
                                     and math.isfinite(g) for g in gravity):
         raise SettingsError(f"{where}: field gravity_in_forearm_m_s2 must be 3 finite "
                             f"numbers, got {list(gravity)!r}")
+    # Every bounded number (the fields declared with misalign.ranges.bounded, README's
+    # input-range table): finite and within its physical range.
+    violation = range_violation(settings)
+    if violation:
+        raise SettingsError(f"{where}: {violation}")
     validate_comfort(settings.comfort, where)
-    positive = [("anthropometry.a4_mm", settings.anthropometry.a4_mm),
-                ("anthropometry.hand_cuff_mm", settings.anthropometry.hand_cuff_mm),
-                ("sample_rate_hz", settings.sample_rate_hz)]
-    for strap_name in ("hand_strap", "forearm_strap"):
-        strap = getattr(settings, strap_name)
-        positive.append((f"{strap_name}.contact_area_cm2", strap.contact_area_cm2))
-        for f in dataclasses.fields(strap):
-            if getattr(strap, f.name) < 0:
-                raise SettingsError(f"{where}: field {strap_name}.{f.name} must be >= 0")
-        for f in ("axial_stiffness_n_per_mm", "transverse_stiffness_n_per_mm"):
-            positive.append((f"{strap_name}.{f}", getattr(strap, f)))
     for design_name, parameters in settings.design_parameters.items():
-        for f in dataclasses.fields(parameters):
-            value = getattr(parameters, f.name)
-            if f.name.endswith("_mass_kg"):
-                positive.append((f"design.{design_name}.{f.name}", value))
-            elif isinstance(value, float) and not value >= 0:
-                raise SettingsError(f"{where}: field design.{design_name}.{f.name} must be "
-                                    f">= 0, got {value!r}")
-    if settings.time_step_s is not None:
-        positive.append(("time_step_s", settings.time_step_s))
-    for name, value in positive:
-        if not value > 0:
-            raise SettingsError(f"{where}: field {name} must be > 0, got {value!r}")
+        violation = range_violation(parameters, prefix=f"design.{design_name}.")
+        if violation:
+            raise SettingsError(f"{where}: {violation}")
     if settings.anthropometry.hand_cuff_mm >= settings.anthropometry.a4_mm:
         raise SettingsError(f"{where}: field anthropometry.hand_cuff_mm must be less than a4_mm")
-    for f in ("joint_damping_nm_s_per_rad", "joint_rotor_inertia_kg_m2"):
-        if getattr(settings.exo, f) < 0:
-            raise SettingsError(f"{where}: field exo.{f} must be >= 0")
-    if not SAMPLE_RATE_RANGE_HZ[0] <= settings.sample_rate_hz <= SAMPLE_RATE_RANGE_HZ[1]:
-        raise SettingsError(f"{where}: field sample_rate_hz must be within "
-                            f"{SAMPLE_RATE_RANGE_HZ[0]:g}..{SAMPLE_RATE_RANGE_HZ[1]:g} Hz (wrist "
-                            f"motion needs no more), got {settings.sample_rate_hz!r}")
-    if settings.time_step_s is not None and not (
-            MIN_TIME_STEP_S <= settings.time_step_s <= 0.1):
-        raise SettingsError(f"{where}: field time_step_s must be within {MIN_TIME_STEP_S:g}.."
-                            f"0.1 s (below, a dynamic run takes hours), got "
-                            f"{settings.time_step_s!r}")
-    for strap_name in ("hand_strap", "forearm_strap"):
-        area = getattr(settings, strap_name).contact_area_cm2
-        if not CONTACT_AREA_RANGE_CM2[0] <= area <= CONTACT_AREA_RANGE_CM2[1]:
-            raise SettingsError(f"{where}: field {strap_name}.contact_area_cm2 must be within "
-                                f"{CONTACT_AREA_RANGE_CM2[0]:g}..{CONTACT_AREA_RANGE_CM2[1]:g} "
-                                f"cm^2 (a strap on a wrist or forearm), got {area!r}")
-    centre = settings.exo.centre_mm
-    if centre is not None and not (math.isfinite(centre) and
-                                   EXO_CENTRE_RANGE_MM[0] <= centre <= EXO_CENTRE_RANGE_MM[1]):
-        raise SettingsError(f"{where}: field exo.centre_mm (--exo-centre-mm) must be within "
-                            f"{EXO_CENTRE_RANGE_MM[0]:g}..{EXO_CENTRE_RANGE_MM[1]:g} mm of "
-                            f"the radius (where a wrist's centre can be), got {centre!r}")
     return settings
 
 
 def validate_comfort(comfort: ComfortSettings, where="settings"):
-    """Every threshold a finite number > 0, and each pain threshold above its discomfort
-    threshold; raises SettingsError naming the field."""
-    for f in dataclasses.fields(comfort):
-        value = getattr(comfort, f.name)
-        if (isinstance(value, bool) or not isinstance(value, (int, float))
-                or not math.isfinite(value) or not value > 0):
-            raise SettingsError(f"{where}: field comfort.{f.name} must be a finite number "
-                                f"> 0 kPa, got {value!r}")
+    """Every threshold finite and within its range, and each pain threshold above its
+    discomfort threshold; raises SettingsError naming the field."""
+    violation = range_violation(comfort, prefix="comfort.")
+    if violation:
+        raise SettingsError(f"{where}: {violation}")
     for load in COMFORT_LOADS:
         discomfort = getattr(comfort, f"{load}_discomfort_kpa")
         pain = getattr(comfort, f"{load}_pain_kpa")

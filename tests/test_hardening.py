@@ -36,6 +36,63 @@ NUMERIC_FIELDS = _float_fields(StudySettings, []) + [
     for field in dataclasses.fields(design.Parameters) if str(field.type).startswith("float")]
 
 
+def _declared_range(table_path, name):
+    from misalign.ranges import field_range
+    cls = StudySettings
+    if table_path[:1] == ("design",):
+        cls = DESIGNS[table_path[1]].Parameters
+    else:
+        for table in table_path:
+            cls = type(getattr(cls(), table))
+    return field_range({f.name: f for f in dataclasses.fields(cls)}[name])
+
+
+@pytest.mark.parametrize("table_path,name", NUMERIC_FIELDS,
+                         ids=[".".join(p + (n,)) for p, n in NUMERIC_FIELDS])
+def test_every_numeric_field_declares_its_physical_range(table_path, name):
+    """By construction: a float field without a declared range would enter unchecked."""
+    declared = _declared_range(table_path, name)
+    assert declared is not None, f"{'.'.join(table_path + (name,))} has no range"
+    assert declared.low < declared.high and declared.why
+
+
+@pytest.mark.parametrize("side", ["below", "above"])
+@pytest.mark.parametrize("table_path,name", NUMERIC_FIELDS,
+                         ids=[".".join(p + (n,)) for p, n in NUMERIC_FIELDS])
+def test_every_numeric_field_refuses_values_outside_its_range(table_path, name, side):
+    """Just outside either bound: refused with the field's name and its range."""
+    from misalign.settings import SettingsError, _build, validate
+    declared = _declared_range(table_path, name)
+    bound = declared.low if side == "below" else declared.high
+    value = bound - max(1.0, abs(bound)) * 1e-3 if side == "below" else (
+        bound + max(1.0, abs(bound)) * 1e-3)
+    table = {"design": "fixed_axis"}
+    if table_path[:1] == ("design",):
+        table["design"] = {"name": table_path[1], table_path[1]: {name: value}}
+    elif table_path:
+        table[table_path[0]] = {name: value}
+    else:
+        table[name] = value
+    if name == "gravity_in_forearm_m_s2":
+        table[name] = [0.0, value, 0.0]
+    with pytest.raises(SettingsError) as refusal:
+        validate(_build(StudySettings, table, "test.toml"), where="test.toml")
+    message = str(refusal.value)
+    assert name in message and declared.text() in message and "\n" not in message
+
+
+def test_readme_input_range_table_is_the_generated_one():
+    """README's table is what python -m misalign.ranges prints from the fields' metadata."""
+    from pathlib import Path
+
+    from misalign.ranges import README_MARKERS, input_ranges_markdown
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    start, end = (readme.index(marker) for marker in README_MARKERS)
+    shown = readme[start + len(README_MARKERS[0]):end].strip()
+    assert shown == input_ranges_markdown(StudySettings, DESIGNS), (
+        "README's input-range table is stale: paste the output of python -m misalign.ranges")
+
+
 def _toml(table_path, name, value):
     header = f"[{'.'.join(table_path)}]\n" if table_path else ""
     design = 'design = "fixed_axis"\n' if table_path[:1] != ("design",) else (

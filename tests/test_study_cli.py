@@ -394,17 +394,23 @@ def test_absurd_numbers_are_refused_with_their_range(flags, words, tmp_path, sho
     assert not (tmp_path / "out").exists()
 
 
-def test_a_non_finite_result_is_refused_not_written(tmp_path, short_csv):
-    """Whatever gets past the input checks, nothing non-finite is written: an axial
-    strap stiffness of 1e308 N/mm overflows the strap force to inf."""
-    config = tmp_path / "stiff.toml"
-    config.write_text('[design]\nname = "fixed_axis"\n[hand_strap]\n'
-                      'axial_stiffness_n_per_mm = 1e308\n')
-    status, _, stderr = run_captured(["--config", config, "--trajectory", short_csv,
-                                      "--out", tmp_path / "out"])
-    assert status == 2, stderr
-    assert "not finite" in stderr and "t = " in stderr and "Traceback" not in stderr
-    assert not (tmp_path / "out").exists()
+def test_a_non_finite_result_is_refused_not_written():
+    """Whatever gets past the input checks (which now bound every number, so no input
+    reaches it), nothing non-finite leaves a run: the last guard names the quantity and
+    the time of its first non-finite sample."""
+    import dataclasses
+
+    from misalign.case import EvaluationError
+    from misalign.readout import StrapLoads
+    from misalign.runner import _refuse_non_finite, run_study
+    from misalign.settings import StudySettings
+    run = run_study(StudySettings(design="fixed_axis"))[0]
+    force = np.array(run.loads.hand.force_n)
+    force[7, 1] = np.inf
+    loads = dataclasses.replace(run.loads, hand=StrapLoads(
+        run.loads.hand.displacement_m, force, run.loads.hand.torque_nm))
+    with pytest.raises(EvaluationError, match=r"hand strap force is not finite at t = 0\.070 s"):
+        _refuse_non_finite(run.design, run.level, run.motion, loads, run.metrics)
 
 
 def test_the_pole_message_names_a_flag_the_study_has(tmp_path):

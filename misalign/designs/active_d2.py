@@ -16,11 +16,12 @@ import numpy as np
 
 from misalign.designs.base import numeric_rate
 from misalign.designs.fixed_axis import FixedAxisDesign, FixedAxisParameters
+from misalign.ranges import bounded
 
 
 @dataclass(frozen=True)
 class ActiveD2Parameters(FixedAxisParameters):
-    carriage_mass_kg: float = 0.08
+    carriage_mass_kg: float = bounded(0.08, 0.001, 5.0, unit="kg", why="a wearable part")
     # The d2 model the device's controller uses (a name or a fit JSON); None: the
     # study's own d2 model.
     estimator_d2_model: str | None = None

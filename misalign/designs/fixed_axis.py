@@ -12,15 +12,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from misalign.designs.base import Design, DesignParameters
+from misalign.ranges import bounded
 
 
 @dataclass(frozen=True)
 class FixedAxisParameters(DesignParameters):
     # Forearm shell with the RUD motor; gimbal between the axes; hand link with the FE
     # motor's output and the hand cuff (kg). Body exo_<name> for field <name>_mass_kg.
-    base_mass_kg: float = 0.25
-    gimbal_mass_kg: float = 0.05
-    hand_link_mass_kg: float = 0.15
+    base_mass_kg: float = bounded(0.25, 0.001, 5.0, unit="kg", why="a wearable part")
+    gimbal_mass_kg: float = bounded(0.05, 0.001, 5.0, unit="kg", why="a wearable part")
+    hand_link_mass_kg: float = bounded(0.15, 0.001, 5.0, unit="kg", why="a wearable part")
 
 
 class FixedAxisDesign(Design):

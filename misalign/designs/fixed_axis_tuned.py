@@ -16,6 +16,7 @@ from scipy.optimize import minimize_scalar
 
 from misalign.designs.base import Preparation
 from misalign.designs.fixed_axis import FixedAxisDesign, FixedAxisParameters
+from misalign.ranges import bounded
 
 OBJECTIVES = {"peak": "hand_force_peak_n", "rms": "hand_force_rms_n"}
 
@@ -25,16 +26,15 @@ class FixedAxisTunedParameters(FixedAxisParameters):
     # What the centre minimises: "peak" or "rms" hand-strap force over the trajectory.
     objective: str = "peak"
     # Search this far beyond the range of d2 the trajectory visits (mm).
-    search_margin_mm: float = 5.0
+    search_margin_mm: float = bounded(
+        5.0, 0.0, 50.0, unit="mm", why="around the centre's travel")
     # Stop when the centre is known to this precision (mm).
-    tolerance_mm: float = 1e-3
+    tolerance_mm: float = bounded(1e-3, 1e-6, 1.0, unit="mm", why="the search's resolution")
 
     def __post_init__(self):
         if self.objective not in OBJECTIVES:
             raise ValueError(f"field objective must be one of {', '.join(OBJECTIVES)}, "
                              f"got {self.objective!r}")
-        if not self.search_margin_mm >= 0 or not self.tolerance_mm > 0:
-            raise ValueError("fields search_margin_mm must be >= 0 and tolerance_mm > 0")
 
 
 class FixedAxisTunedDesign(FixedAxisDesign):

@@ -14,23 +14,29 @@ import math
 from dataclasses import dataclass
 
 from misalign.designs.fixed_axis import FixedAxisDesign, FixedAxisParameters
+from misalign.ranges import bounded
 
 
 @dataclass(frozen=True)
 class FloatingCuffParameters(FixedAxisParameters):
-    cuff_axial_mass_kg: float = 0.01
-    cuff_normal_mass_kg: float = 0.01
-    cuff_plate_mass_kg: float = 0.02
+    cuff_axial_mass_kg: float = bounded(0.01, 0.001, 5.0, unit="kg", why="a wearable part")
+    cuff_normal_mass_kg: float = bounded(0.01, 0.001, 5.0, unit="kg", why="a wearable part")
+    cuff_plate_mass_kg: float = bounded(0.02, 0.001, 5.0, unit="kg", why="a wearable part")
     # Centring springs of the stages: along the hand and normal to it (N/mm), and about
     # the radial axis (N m/deg). Soft, but not zero: with its motors off the exo's FE
     # joint and the cuff's rotation are in series, and without a spring that pair has
     # no balance (the hand link would swing freely in the FE plane).
-    axial_spring_n_per_mm: float = 0.1
-    normal_spring_n_per_mm: float = 0.1
-    rotation_spring_nm_per_deg: float = 0.005
+    axial_spring_n_per_mm: float = bounded(
+        0.1, 0.0, 100.0, unit="N/mm", why="a centring spring")
+    normal_spring_n_per_mm: float = bounded(
+        0.1, 0.0, 100.0, unit="N/mm", why="a centring spring")
+    rotation_spring_nm_per_deg: float = bounded(
+        0.005, 0.0, 10.0, unit="N m/deg", why="a centring spring")
     # Coulomb friction of each slide (N) and of the rotation (N m).
-    slide_friction_n: float = 0.0
-    rotation_friction_nm: float = 0.0
+    slide_friction_n: float = bounded(
+        0.0, 0.0, 100.0, unit="N", why="Coulomb friction of a slide")
+    rotation_friction_nm: float = bounded(
+        0.0, 0.0, 10.0, unit="N m", why="Coulomb friction of a pivot")
 
 
 class FloatingCuffDesign(FixedAxisDesign):

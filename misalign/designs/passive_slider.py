@@ -14,17 +14,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from misalign.designs.fixed_axis import FixedAxisDesign, FixedAxisParameters
+from misalign.ranges import bounded
 
 
 @dataclass(frozen=True)
 class PassiveSliderParameters(FixedAxisParameters):
-    slider_mass_kg: float = 0.03
+    slider_mass_kg: float = bounded(0.03, 0.001, 5.0, unit="kg", why="a wearable part")
     # Return spring towards the aligned cuff place (N/mm) and its damping (N s/mm).
-    spring_n_per_mm: float = 0.0
-    spring_damping_n_s_per_mm: float = 0.0
+    spring_n_per_mm: float = bounded(0.0, 0.0, 100.0, unit="N/mm", why="a return spring")
+    spring_damping_n_s_per_mm: float = bounded(
+        0.0, 0.0, 10.0, unit="N s/mm", why="the spring's damping")
     # Viscous friction of the slide (N s/mm) and Coulomb friction (N).
-    viscous_friction_n_s_per_mm: float = 0.0
-    friction_n: float = 0.0
+    viscous_friction_n_s_per_mm: float = bounded(
+        0.0, 0.0, 10.0, unit="N s/mm", why="viscous friction of the slide")
+    friction_n: float = bounded(0.0, 0.0, 100.0, unit="N", why="Coulomb friction of the slide")
 
 
 class PassiveSliderDesign(FixedAxisDesign):
