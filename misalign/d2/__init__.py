@@ -31,7 +31,10 @@ Layout (each module depends only on those above it):
 
     interface.py   D2Model, D2PoleError, D2FitError, D2DomainError, D2ImplausibleError,
                    the shared angle checks
-    domain.py      D2Domain, PLAUSIBLE_D2_MM, evaluate_d2, sensitivity, model_domain
+    domain.py      D2Domain, PLAUSIBLE_D2_MM, model_domain, conditioned_domain,
+                   data_hull_domain
+    evaluation.py  evaluate_d2, D2Evaluation, POLICIES (clamp / refuse / extrapolate)
+    sensitivities.py  sensitivity, D2Sensitivity
     fitting.py     the lsq and SGA fitters of eq. (fit_z)
     models.py      RationalD2 (+ FitResult), ConstantD2, the published coefficients
     two_row.py     TwoRowD2
@@ -47,9 +50,10 @@ from misalign.d2.fitting import _FitProblem  # noqa: F401  (tests drive its resi
 from misalign.d2.models import (PUBLISHED_COEFFICIENTS, PUBLISHED_NEUTRAL_D2_MM, ConstantD2,
                                 FitResult, PolynomialD2, RationalD2)
 from misalign.d2.two_row import TwoRowD2
-from misalign.d2.domain import (PLAUSIBLE_D2_MM, POLICIES, D2Domain, D2Evaluation,
-                                D2Sensitivity, conditioned_domain, data_hull_domain,
-                                evaluate_d2, model_domain, sensitivity)
+from misalign.d2.domain import (PLAUSIBLE_D2_MM, D2Domain, conditioned_domain,
+                                data_hull_domain, model_domain)
+from misalign.d2.evaluation import POLICIES, D2Evaluation, evaluate_d2
+from misalign.d2.sensitivities import D2Sensitivity, sensitivity
 from misalign.d2.registry import (D2_MODEL_NAMES, d2_model_by_name, d2_model_from_dict,
                                   default_d2_model)
 from misalign.d2.statistics import (PAPER_GOODNESS_OF_FIT, PAPER_VALIDATION,  # noqa: F401

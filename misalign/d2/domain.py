@@ -1,6 +1,7 @@
-"""Where a d2 model may be trusted: its domain of validity, the plausible range of d2,
-an evaluation that clamps, refuses or marks samples outside the domain, and the
-model's sensitivity to the wrist angles.
+"""Where a d2 model may be trusted: its domain of validity (a region of wrist angles and
+how it is built for a model) and the plausible range of d2. The evaluation that
+clamps, refuses or marks samples outside the domain is ``misalign.d2.evaluation``;
+the model's sensitivity to the wrist angles is ``misalign.d2.sensitivities``.
 
 Why (project issue 8): eq. (fit_d) read extension-positive has a valley at 10 deg
 extension where its numerator changes sign over a small (but > 5 %) denominator:
@@ -19,8 +20,6 @@ study to a 73 N, 32.7 mm result.
   mm/deg, d2 inside ``PLAUSIBLE_D2_MM``.
 * ``model_domain(model)`` -- the domain of any d2 model (``model.domain`` when it has
   one; ``TwoRowD2``: the physiological range; anything else: the physiological range).
-* ``evaluate_d2(model, rud, fe, policy=...)`` -> ``D2Evaluation``.
-* ``sensitivity(model, rud, fe)`` -> ``D2Sensitivity`` (mm/deg).
 
 The numbers and their justification are in the constants' comments below.
 """
@@ -28,19 +27,16 @@ The numbers and their justification are in the constants' comments below.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from misalign import wrist
-from misalign.d2.interface import (D2DomainError, D2ImplausibleError, _broadcast_angles,
-                                   _raise_if_not_finite)
+from misalign.d2.interface import _broadcast_angles, _raise_if_not_finite
 
-__all__ = ["D2Domain", "D2Evaluation", "D2Sensitivity", "PLAUSIBLE_D2_MM",
-           "PROTOCOL_FE_DEG", "PROTOCOL_RUD_BAND_DEG", "PHYSIOLOGICAL_FE_DEG",
-           "PHYSIOLOGICAL_RUD_DEG", "CONDITIONING_MIN_DENOMINATOR",
-           "CONDITIONING_MAX_GRADIENT_MM_PER_DEG", "POLICIES", "conditioned_domain",
-           "data_hull_domain", "model_domain", "evaluate_d2", "sensitivity"]
+__all__ = ["D2Domain", "PLAUSIBLE_D2_MM", "PROTOCOL_FE_DEG", "PROTOCOL_RUD_BAND_DEG",
+           "PHYSIOLOGICAL_FE_DEG", "PHYSIOLOGICAL_RUD_DEG", "CONDITIONING_MIN_DENOMINATOR",
+           "CONDITIONING_MAX_GRADIENT_MM_PER_DEG", "conditioned_domain", "data_hull_domain",
+           "model_domain"]
 
 # Plausible d2 (mm), refused outside whatever the policy. d2 is the distance along the
 # radius' long axis X0 from the origin {0} -- on the radius' articular surface of the
@@ -88,8 +84,6 @@ PHYSIOLOGICAL_FE_DEG = tuple(float(v) for v in wrist.FE_RANGE_DEG)
 CONDITIONED_D2_MM = (10.0, 26.0)
 CONDITIONING_MIN_DENOMINATOR = 0.25
 CONDITIONING_MAX_GRADIENT_MM_PER_DEG = 4.0
-
-POLICIES = ("clamp", "refuse", "extrapolate")
 
 _CONTAINS_TOLERANCE_DEG = 1e-9  # a clamped sample (on the boundary) counts as inside
 _MIN_SLICE_WIDTH_DEG = 1e-6
@@ -433,198 +427,3 @@ def model_domain(model):
     if isinstance(domain, D2Domain):
         return domain
     return physiological_region()
-
-
-# --------------------------------------------------------------------------- evaluation
-
-
-@dataclass(frozen=True, eq=False)
-class D2Evaluation:
-    """What ``evaluate_d2`` returns. Arrays have the broadcast shape of the input
-    angles; indices are flat indices into it.
-
-    d2_mm            d2 at the evaluated angles (mm)
-    rud_rad, fe_rad  the angles actually evaluated (clamped under "clamp", else the input)
-    input_rud_rad, input_fe_rad  the angles given
-    outside_domain   True where the input sample lies outside the domain
-    policy, model_name, domain
-    """
-
-    d2_mm: np.ndarray
-    rud_rad: np.ndarray
-    fe_rad: np.ndarray
-    input_rud_rad: np.ndarray
-    input_fe_rad: np.ndarray
-    outside_domain: np.ndarray
-    policy: str
-    model_name: str
-    domain: D2Domain
-
-    @property
-    def n_samples(self):
-        return int(self.outside_domain.size)
-
-    @property
-    def n_outside(self):
-        return int(np.count_nonzero(self.outside_domain))
-
-    @property
-    def fraction_outside(self):
-        return self.n_outside / self.n_samples if self.n_samples else 0.0
-
-    @property
-    def first_outside(self):
-        """Flat index of the first sample outside the domain, or None."""
-        hits = np.flatnonzero(self.outside_domain.ravel())
-        return int(hits[0]) if hits.size else None
-
-    def first_outside_sample(self):
-        """The first sample outside the domain as a dict (index, input and evaluated
-        angles in degrees, d2_mm), or None."""
-        index = self.first_outside
-        if index is None:
-            return None
-        return {"index": index,
-                "rud_deg": math.degrees(float(self.input_rud_rad.ravel()[index])),
-                "fe_deg": math.degrees(float(self.input_fe_rad.ravel()[index])),
-                "evaluated_rud_deg": math.degrees(float(self.rud_rad.ravel()[index])),
-                "evaluated_fe_deg": math.degrees(float(self.fe_rad.ravel()[index])),
-                "d2_mm": float(self.d2_mm.ravel()[index])}
-
-    @property
-    def max_clamp_deg(self):
-        """Largest distance (deg, Euclidean in RUD and FE) a sample was moved."""
-        moved = np.hypot(np.degrees(self.rud_rad - self.input_rud_rad),
-                         np.degrees(self.fe_rad - self.input_fe_rad))
-        return float(moved.max()) if moved.size else 0.0
-
-    def summary(self):
-        """JSON-ready summary for a study's summary.json."""
-        return {"model": self.model_name, "policy": self.policy,
-                "domain_source": self.domain.source, "n_samples": self.n_samples,
-                "n_outside_domain": self.n_outside,
-                "fraction_outside_domain": self.fraction_outside,
-                "first_outside": self.first_outside_sample(),
-                "max_clamp_deg": self.max_clamp_deg,
-                "d2_min_mm": float(np.min(self.d2_mm)) if self.d2_mm.size else None,
-                "d2_max_mm": float(np.max(self.d2_mm)) if self.d2_mm.size else None}
-
-
-def evaluate_d2(model, rud_rad, fe_rad, *, policy="clamp", domain=None,
-                plausible_mm=PLAUSIBLE_D2_MM) -> D2Evaluation:
-    """Evaluate ``model`` on (rud_rad, fe_rad) with its domain of validity enforced.
-
-    policy="clamp" (default): samples outside the domain are moved to its nearest point
-        (Euclidean in degrees) and evaluated there; samples inside are untouched.
-    policy="refuse": any sample outside raises ``D2DomainError`` naming the first.
-    policy="extrapolate": evaluated as given; samples outside are only marked.
-    Whatever the policy, a d2 outside ``plausible_mm`` (default ``PLAUSIBLE_D2_MM``,
-    0-40 mm) raises ``D2ImplausibleError`` naming the first such sample. The model's
-    own errors (D2PoleError at a pole; ValueError for NaN/inf angles) propagate.
-    ``domain`` overrides ``model_domain(model)``.
-    """
-    if policy not in POLICIES:
-        raise ValueError(f"policy must be one of {POLICIES}, got {policy!r}")
-    rud, fe = _broadcast_angles(rud_rad, fe_rad)
-    name = getattr(model, "name", type(model).__name__)
-    _raise_if_not_finite(rud, fe, name)
-    domain = model_domain(model) if domain is None else domain
-    outside = ~domain.contains(rud, fe)
-    if policy == "refuse" and outside.any():
-        index = int(np.flatnonzero(outside.ravel())[0])
-        rud_deg = math.degrees(float(rud.ravel()[index]))
-        fe_deg = math.degrees(float(fe.ravel()[index]))
-        count = int(np.count_nonzero(outside))
-        raise D2DomainError(
-            f"{name}: sample {index} (rud={rud_deg:.3f} deg, fe={fe_deg:.3f} deg) is outside "
-            f"the model's domain of validity ({domain.source}); {count} of {outside.size} "
-            f"samples are outside; use policy='clamp' or 'extrapolate' to evaluate anyway",
-            index=index, rud_deg=rud_deg, fe_deg=fe_deg, n_outside=count, model_name=name)
-    if policy == "clamp":
-        rud_eval, fe_eval = domain.clamp(rud, fe)
-    else:
-        rud_eval, fe_eval = np.array(rud, dtype=float), np.array(fe, dtype=float)
-    d2 = np.asarray(model(rud_eval, fe_eval), dtype=float)
-    d2 = np.broadcast_to(d2, rud.shape).copy() if d2.shape != rud.shape else d2
-    bad = ~((d2 >= plausible_mm[0]) & (d2 <= plausible_mm[1]))
-    if bad.any():
-        index = int(np.flatnonzero(bad.ravel())[0])
-        value = float(d2.ravel()[index])
-        rud_deg = math.degrees(float(rud_eval.ravel()[index]))
-        fe_deg = math.degrees(float(fe_eval.ravel()[index]))
-        count = int(np.count_nonzero(bad))
-        where = "outside" if outside.ravel()[index] else "inside"
-        raise D2ImplausibleError(
-            f"{name}: d2 = {value:.3f} mm at sample {index} (rud={rud_deg:.3f} deg, "
-            f"fe={fe_deg:.3f} deg, {where} the domain) is outside the plausible range "
-            f"{plausible_mm[0]:g}..{plausible_mm[1]:g} mm; {count} of {bad.size} samples are",
-            index=index, d2_mm=value, rud_deg=rud_deg, fe_deg=fe_deg, n_implausible=count,
-            model_name=name, plausible_mm=tuple(plausible_mm))
-    for a in (d2, rud_eval, fe_eval, outside):
-        a.setflags(write=False)
-    return D2Evaluation(d2_mm=d2, rud_rad=rud_eval, fe_rad=fe_eval,
-                        input_rud_rad=np.array(rud), input_fe_rad=np.array(fe),
-                        outside_domain=outside, policy=policy, model_name=name, domain=domain)
-
-
-# --------------------------------------------------------------------------- sensitivity
-
-
-@dataclass(frozen=True, eq=False)
-class D2Sensitivity:
-    """Partial derivatives of d2 (mm per degree). ``rud_mm_per_deg``/``fe_mm_per_deg``
-    are per sample (broadcast shape); ``neutral_*`` at (0, 0); ``*_min``/``*_max``
-    over the samples; ``method`` is "analytic" or "finite-difference"."""
-
-    neutral_rud_mm_per_deg: float
-    neutral_fe_mm_per_deg: float
-    rud_mm_per_deg: np.ndarray
-    fe_mm_per_deg: np.ndarray
-    rud_min_mm_per_deg: float
-    rud_max_mm_per_deg: float
-    fe_min_mm_per_deg: float
-    fe_max_mm_per_deg: float
-    method: str
-
-    def summary(self):
-        return {k: getattr(self, k) for k in (
-            "neutral_rud_mm_per_deg", "neutral_fe_mm_per_deg", "rud_min_mm_per_deg",
-            "rud_max_mm_per_deg", "fe_min_mm_per_deg", "fe_max_mm_per_deg", "method")}
-
-
-def sensitivity(model, rud_rad, fe_rad, *, step_deg=1e-3) -> D2Sensitivity:
-    """d(d2)/d(rud) and d(d2)/d(fe) in mm/deg at neutral and over the samples.
-
-    Analytic for models with ``gradient(rud_rad, fe_rad) -> (mm/rad, mm/rad)``
-    (RationalD2, ConstantD2); central differences of ``step_deg`` otherwise (TwoRowD2).
-    Evaluated unguarded for rational laws (a sensitivity is wanted most near a pole).
-    """
-    rud, fe = _broadcast_angles(rud_rad, fe_rad)
-    _raise_if_not_finite(rud, fe, getattr(model, "name", "d2 model"))
-    analytic = getattr(model, "gradient", None) is not None
-    step = math.radians(step_deg)
-    evaluate = getattr(model, "evaluate_unguarded", model)
-
-    def grad(r, f):
-        if analytic:
-            return model.gradient(r, f)
-        with np.errstate(all="ignore"):
-            return ((evaluate(r + step, f) - evaluate(r - step, f)) / (2 * step),
-                    (evaluate(r, f + step) - evaluate(r, f - step)) / (2 * step))
-
-    per_deg = math.pi / 180.0
-    g0_rud, g0_fe = grad(np.zeros(1), np.zeros(1))
-    g_rud, g_fe = grad(rud, fe)
-    g_rud = np.broadcast_to(np.asarray(g_rud, dtype=float) * per_deg, rud.shape).copy()
-    g_fe = np.broadcast_to(np.asarray(g_fe, dtype=float) * per_deg, rud.shape).copy()
-
-    def extreme(f, a):
-        return float(f(a)) if a.size else math.nan
-
-    return D2Sensitivity(
-        neutral_rud_mm_per_deg=float(np.ravel(g0_rud)[0]) * per_deg,
-        neutral_fe_mm_per_deg=float(np.ravel(g0_fe)[0]) * per_deg,
-        rud_mm_per_deg=g_rud, fe_mm_per_deg=g_fe,
-        rud_min_mm_per_deg=extreme(np.min, g_rud), rud_max_mm_per_deg=extreme(np.max, g_rud),
-        fe_min_mm_per_deg=extreme(np.min, g_fe), fe_max_mm_per_deg=extreme(np.max, g_fe),
-        method="analytic" if analytic else "finite-difference")
