@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 
 import numpy as np
@@ -142,6 +143,27 @@ def add_server_arguments(group):
     group.add_argument("--port", type=int, default=8080,
                        help="port to serve on (0: any free port; if taken, the next free "
                             "one is used and printed)")
+
+
+def check_port_number(port):
+    """``--port``: 0 (any free port) to 65535, checked even when nothing is served."""
+    if not 0 <= port <= 65535:
+        raise ValueError(f"--port must be from 0 (any free port) to 65535, got {port}")
+
+
+def check_frame_time(time_s, runs=None):
+    """``--time`` (s, in the recording's time): finite, and within the recording once
+    the runs are known; raises ValueError naming the flag."""
+    if time_s is None:
+        return
+    if not math.isfinite(time_s):
+        raise ValueError(f"--time must be a finite time in the recording, s, got {time_s:g}")
+    if runs:
+        start_s = min(float(run.motion.time_s[0]) for run in runs)
+        end_s = max(float(run.motion.time_s[-1]) for run in runs)
+        if not start_s <= time_s <= end_s:
+            raise ValueError(f"--time {time_s:g} s is outside the recording "
+                             f"({start_s:g}..{end_s:g} s)")
 
 
 def settings_from_arguments(arguments) -> StudySettings:

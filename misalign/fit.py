@@ -461,14 +461,20 @@ def format_report(document):
 
 
 def main(argv=None):
+    from misalign.cli import interruptible
     arguments = build_parser().parse_args(argv)
+    return interruptible(PROGRAM, lambda: _main(arguments))
+
+
+def _main(arguments):
     try:
         if arguments.generations < 1:
             raise InputError("--generations must be at least 1")
         if not 0.0 < arguments.denominator_margin <= 1.0:
             raise InputError("--denominator-margin must be in (0, 1]")
-        if not (arguments.domain_padding_deg >= 0.0):
-            raise InputError("--domain-padding-deg must be >= 0")
+        if not 0.0 <= arguments.domain_padding_deg <= 30.0:
+            raise InputError(f"--domain-padding-deg must be within 0..30 deg (a margin "
+                             f"around the data's angles), got {arguments.domain_padding_deg:g}")
         document = run(arguments)
         text = json.dumps(document, indent=2, sort_keys=True, allow_nan=False) + "\n"
         # The output directory is made on demand (results/ by default).

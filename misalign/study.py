@@ -26,8 +26,8 @@ import sys
 from pathlib import Path
 
 from misalign.cli import (OneLineErrorParser, add_server_arguments, add_study_arguments,
-                          design_list, interruptible, one_line, reporter,
-                          settings_from_arguments)
+                          check_frame_time, check_port_number, design_list, interruptible,
+                          one_line, reporter, settings_from_arguments)
 from misalign.runner import INPUT_ERRORS, format_metrics, run_study, write_study
 
 
@@ -90,7 +90,10 @@ def _main(parser, arguments):
                 check_host(arguments.host or "127.0.0.1", arguments.host is not None)
             check_view_outputs(record=arguments.record, html=arguments.html,
                                png=arguments.png)
+        check_frame_time(arguments.time)
+        check_port_number(arguments.port)
         runs = run_study(settings, report=notice)
+        check_frame_time(arguments.time, runs)
     except INPUT_ERRORS as error:
         print(f"{parser.prog}: error: {one_line(error)}", file=sys.stderr)
         return 2

@@ -40,8 +40,8 @@ import sys
 from pathlib import Path
 
 from misalign.cli import (LOOPBACK_HOST, OneLineErrorParser, add_server_arguments,
-                          add_study_arguments, design_list, one_line, reporter,
-                          settings_from_arguments)
+                          add_study_arguments, check_frame_time, design_list, interruptible,
+                          one_line, reporter, settings_from_arguments)
 from misalign.runner import INPUT_ERRORS, run_study
 from misalign.viewer import (RECORD_FPS, ViewError, check_host, check_port, check_view_outputs,
                              show_runs)
@@ -72,6 +72,10 @@ MAX_FPS = 120.0
 def main(argv=None):
     parser = build_argument_parser()
     arguments = parser.parse_args(argv)
+    return interruptible(parser.prog, lambda: _main(parser, arguments))
+
+
+def _main(parser, arguments):
     notice = reporter(parser.prog)
 
     def fail(message):
@@ -92,9 +96,11 @@ def main(argv=None):
             check_host(arguments.host or LOOPBACK_HOST, arguments.host is not None)
             check_port(arguments.port)
         check_view_outputs(record=arguments.record, html=arguments.html, png=arguments.png)
+        check_frame_time(arguments.time)
         # A viewer shows what it can: a passive design at the kinematic level is drawn
         # at the quasi-static level (with a note), as its design menu does.
         runs = run_study(settings_from_arguments(arguments), report=notice, fallback=True)
+        check_frame_time(arguments.time, runs)
     except (*INPUT_ERRORS, ViewError) as error:
         return fail(one_line(error))
     try:

@@ -50,10 +50,15 @@ def run_study_command(argv):
     """(status, stdout, stderr) of ``python -m misalign.study`` run in-process; argparse
     usage errors raise SystemExit(2) instead of returning, so that becomes the status.
     Usable in module-scoped fixtures, where capsys cannot go."""
+    from misalign.study import main
+    return run_command(main, argv)
+
+
+def run_command(main, argv):
+    """(status, stdout, stderr) of a command's ``main(argv)`` run in-process."""
     import io
     from contextlib import redirect_stderr, redirect_stdout
 
-    from misalign.study import main
     stdout, stderr = io.StringIO(), io.StringIO()
     with redirect_stdout(stdout), redirect_stderr(stderr):
         try:

@@ -15,7 +15,45 @@ from misalign.designs import DESIGNS
 from misalign.protocol import ProtocolSettings, protocol_trajectory
 from misalign.settings import StudySettings
 
-from conftest import run_study_command
+from conftest import run_command, run_study_command
+
+
+def _numeric_flags():
+    """(command, flag) of every int or float option of every command's parser."""
+    from misalign.fit import build_parser as fit_parser
+    from misalign.study import build_argument_parser as study_parser
+    from misalign.view import build_argument_parser as view_parser
+    flags = []
+    for command, parser in (("study", study_parser()), ("view", view_parser()),
+                            ("fit", fit_parser())):
+        for action in parser._actions:
+            if action.type in (int, float):
+                flags.append((command, action.option_strings[-1]))
+    return flags
+
+
+NUMERIC_FLAGS = _numeric_flags()
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-1e308", "1e308"])
+@pytest.mark.parametrize("command,flag", NUMERIC_FLAGS,
+                         ids=[f"{c}{f}" for c, f in NUMERIC_FLAGS])
+def test_every_numeric_flag_of_every_command_refuses_absurd_values(command, flag, value,
+                                                                   tmp_path):
+    """Built from the argument parsers, so a new flag is covered by construction: a
+    non-finite or absurd number is one line, exit 2, no traceback, nothing written
+    (and the viewer never starts serving)."""
+    import importlib
+    main = importlib.import_module(f"misalign.{command}").main
+    out = tmp_path / "out"
+    argv = {"study": ["--design", "fixed_axis", "--out", out],
+            "view": ["--design", "fixed_axis", "--png", tmp_path / "frame.png"],
+            "fit": ["--out", tmp_path / "fit.json"]}[command]
+    status, _, stderr = run_command(main, [str(a) for a in argv] + [f"{flag}={value}"])
+    assert status == 2, stderr
+    assert len([line for line in stderr.splitlines() if "error:" in line]) == 1, stderr
+    assert "Traceback" not in stderr and flag in stderr, stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def _float_fields(cls, prefix):
