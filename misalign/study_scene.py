@@ -42,30 +42,38 @@ _DRAWN_PLANTS: dict = {}
 _DRAWN_PLANTS_LOCK = threading.Lock()
 
 
-def drawn_plant(design, mount, drive, gravity_m_s2):
-    """(plant, scene_graph, system) of a design with a SceneGraph, built once per
-    (design, mount, drive, gravity) and shared: every scene draws from its own context."""
+def drawn_plant(design, mount, drive, gravity_m_s2, human_model=None):
+    """(plant, scene_graph, system) of a design on a human model (default: the paper's
+    chain) with a SceneGraph, built once per (human, design, mount, drive, gravity) and
+    shared: every scene draws from its own context."""
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
     from misalign.system import add_wrist_and_exo
     gravity = tuple(float(g) for g in gravity_m_s2)
-    key = (id(design), design.name, mount, drive, gravity)
+    if human_model is None:
+        from misalign.humans import DEFAULT_HUMAN, human_by_name
+        human_model = human_by_name(DEFAULT_HUMAN)
+    key = (id(design), design.name, mount, drive, gravity, human_model.name)
     with _DRAWN_PLANTS_LOCK:
         if key not in _DRAWN_PLANTS:
             builder = DiagramBuilder()
             plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
             system = add_wrist_and_exo(plant, design=design, mount=mount, drive=drive,
-                                       gravity_m_s2=gravity)
+                                       gravity_m_s2=gravity, human_model=human_model)
             # The builder owns the plant and the SceneGraph: keep it alive with them.
             _DRAWN_PLANTS[key] = (builder, plant, scene_graph, system, design)
         _, plant, scene_graph, system, _ = _DRAWN_PLANTS[key]
     return plant, scene_graph, system
 
 
-def case_label(run, *, several_d2_models=False, requested_level=None) -> str:
-    """A case's name in a comparison: design, d2 model when several, level if it fell back."""
+def case_label(run, *, several_d2_models=False, requested_level=None,
+               several_humans=False) -> str:
+    """A case's name in a comparison: design, human model and d2 model when several,
+    level if it fell back."""
     text = run.design.name
+    if several_humans:
+        text += f", {run.human_name}"
     if several_d2_models:
         text += f", {run.d2_model_name}"
     if requested_level is not None and run.level != requested_level:
@@ -88,7 +96,7 @@ class StudyScene:
         case, settings = run.case, run.settings
         plant, scene_graph, system = drawn_plant(
             run.design, case.system.mount, case.system.drive,
-            settings.gravity_in_forearm_m_s2)
+            settings.gravity_in_forearm_m_s2, human_model=case.human_model)
         self.plant, self.system = plant, system
         self.positions = np.asarray(run.plant_trajectory.positions, dtype=float)
         self.time_s = np.asarray(run.plant_trajectory.time_s, dtype=float)
@@ -97,9 +105,7 @@ class StudyScene:
                             f"{self.positions.shape[1]} positions per sample, the drawn "
                             f"plant {plant.num_positions()}")
         self.context = plant.CreateDefaultContext()
-        from misalign.system import configure_context
-        configure_context(system, self.context, settings, case.parameters,
-                          centre_mm=case.centre_mm)
+        case.configure(system, self.context)
         self.human_name = plant.GetModelInstanceName(system.human)
         self.exo_name = plant.GetModelInstanceName(system.exo)
         self.has_exo_centre = "exo_centre" in system.frames
@@ -158,7 +164,8 @@ class StudyScene:
         self.set_sample(i)
         context, frames, loads = self.context, self.system.frames, self.run.loads
         state = {"poses": self.drake.poses(context)}
-        human_centre = frames["carpus"].CalcPoseInWorld(context).translation()
+        # The human model's rotation centre (the two-row wrist's is no body's origin).
+        human_centre = 1e-3 * np.asarray(self.run.case.human_centre_mm[i], dtype=float)
         state["human_centre"] = human_centre
         state["exo_centre"] = None
         state["misalignment_mm"] = None
@@ -235,12 +242,14 @@ class StudyScene:
 
 
 def _layout(runs):
-    """Offsets (m) of the cases: designs along Y0, d2 models along X0, centred on 0."""
+    """Offsets (m) of the cases: designs along Y0, (d2 model, human model) pairs along
+    X0, centred on 0."""
     designs = list(dict.fromkeys(run.design.name for run in runs))
-    models = list(dict.fromkeys(run.d2_model_name for run in runs))
+    models = list(dict.fromkeys((run.d2_model_name, run.human_name) for run in runs))
     offsets = []
     for run in runs:
-        j, k = designs.index(run.design.name), models.index(run.d2_model_name)
+        j = designs.index(run.design.name)
+        k = models.index((run.d2_model_name, run.human_name))
         offsets.append(np.array([(k - (len(models) - 1) / 2) * D2_MODEL_SPACING_M,
                                  (j - (len(designs) - 1) / 2) * DESIGN_SPACING_M, 0.0]))
     return offsets

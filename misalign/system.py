@@ -154,8 +154,6 @@ def add_wrist_and_exo(plant: MultibodyPlant, *, design, mount: str, drive: str,
         "exo_forearm_cuff": plant.GetFrameByName("forearm_cuff", exo),
         "exo_base": base.body_frame(),
     }
-    if plant.HasBodyNamed("carpus", human):
-        frames["carpus"] = plant.GetBodyByName("carpus", human).body_frame()
     if plant.HasFrameNamed("centre", exo):
         frames["exo_centre"] = plant.GetFrameByName("centre", exo)
     hand_strap = _add_strap(plant, frames["exo_hand_cuff"], frames["human_hand_cuff"])

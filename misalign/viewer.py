@@ -8,14 +8,15 @@ call ``show_runs``; scripts and tests use ``Viewer`` directly:
     viewer.close()                         # frees the port
 
 Nothing here knows a design. Each run is drawn from a plant built with a SceneGraph by
-``add_wrist_and_exo`` for the run's design, mount and drive, its parameters written into
-a context by ``configure_context``; a frame is the run's plant positions at one sample
-(the same layout as ``run.plant_trajectory.positions``). Drawn per run: every body with
-illustration geometry (``misalign.scene``), the human wrist's centre (the carpus) and
+``add_wrist_and_exo`` for the run's human model, design, mount and drive, its parameters
+written into a context by ``configure_context``; a frame is the run's plant positions at
+one sample (the same layout as ``run.plant_trajectory.positions``). Drawn per run: every
+body with illustration geometry (``misalign.scene``), the human model's rotation centre
+(``case.human_centre_mm``) and
 the exo's (its ``centre`` frame, when the design has one), the misalignment between
 them, and the strap forces of ``run.loads`` (given in the exo cuffs' axes) at the exo
 cuffs. Several runs (a comparison) are drawn side by side on copies of the same wrist,
-spaced along Y0 (designs) and X0 (d2 models), labelled, on one timeline.
+spaced along Y0 (designs) and X0 (d2 and human models), labelled, on one timeline.
 
 The GUI's design, d2 model, mode, level and strap-stiffness controls re-run the study
 (``misalign.runner.run_case`` with ``fallback``: a design with passive degrees of freedom
@@ -174,10 +175,12 @@ class Viewer(ViewerGui):
 
     def _build_scenes(self):
         several_d2 = len({run.d2_model_name for run in self.runs}) > 1
+        several_humans = len({run.human_name for run in self.runs}) > 1
         comparison = len(self.runs) > 1
         self.scenes = []
         for k, (run, offset) in enumerate(zip(self.runs, _layout(self.runs))):
             text = case_label(run, several_d2_models=several_d2,
+                              several_humans=several_humans,
                               requested_level=self.settings.level) if comparison else None
             self.scenes.append(StudyScene(self.server, run, root=f"/study/case{k}",
                                           offset=offset, label=text,

@@ -51,6 +51,7 @@ class ViewerGui:
     def _build_gui(self):
         from misalign.d2 import D2_MODEL_NAMES
         from misalign.designs import DESIGNS
+        from misalign.humans import HUMANS
         from misalign.settings import LEVELS, MODES
         gui = self.server.gui
         settings = self.settings
@@ -67,6 +68,9 @@ class ViewerGui:
             self._design = gui.add_dropdown(
                 "design", self._options((*DESIGNS, "all"), settings.design),
                 initial_value=settings.design)
+            self._human = gui.add_dropdown(
+                "human model", self._options((*HUMANS, "all"), settings.human),
+                initial_value=settings.human)
             self._d2_model = gui.add_dropdown(
                 "d2 model", self._options((*D2_MODEL_NAMES, "all"), settings.d2_model),
                 initial_value=settings.d2_model)
@@ -101,7 +105,7 @@ class ViewerGui:
                 self._recompute_from_gui()
 
         self._syncing = False
-        for control in (self._design, self._d2_model, self._mode, self._level,
+        for control in (self._design, self._human, self._d2_model, self._mode, self._level,
                         *self._stiffness.values()):
             control.on_update(on_study_change)
 
@@ -111,6 +115,7 @@ class ViewerGui:
         self._syncing = True
         try:
             for control, value in ((self._design, settings.design),
+                                   (self._human, settings.human),
                                    (self._d2_model, settings.d2_model)):
                 if value not in control.options:
                     control.options = (*control.options, value)
@@ -136,6 +141,7 @@ class ViewerGui:
                        for (name, field) in self._stiffness if name == strap}
             straps[strap] = dataclasses.replace(getattr(settings, strap), **changes)
         return dataclasses.replace(settings, design=self._design.value,
+                                   human=self._human.value,
                                    d2_model=self._d2_model.value, mode=self._mode.value,
                                    level=self._level.value, **straps)
 
@@ -171,7 +177,8 @@ class ViewerGui:
                 lines.append((name, hex_of(COLORS["forearm_force"]), forearm))
             else:
                 label = case_label(run, several_d2_models=len(
-                    {r.d2_model_name for r in self.runs}) > 1)
+                    {r.d2_model_name for r in self.runs}) > 1, several_humans=len(
+                    {r.human_name for r in self.runs}) > 1)
                 lines.append((f"{label} N", CASE_COLORS[k % len(CASE_COLORS)], hand))
         return lines
 

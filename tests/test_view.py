@@ -199,6 +199,26 @@ def test_scene_is_the_models_illustration_geometry(run):
         viewer.close()
 
 
+def test_a_two_row_wrist_is_drawn_from_its_own_plant():
+    """The drawn plant is the run's human model: the two-row wrist's rows are drawn,
+    its cuffs land where the engine puts them, and the centre marker is its ICR."""
+    (two_row,) = run_study(StudySettings(design="fixed_axis", human="two_row"))
+    viewer = Viewer(run=two_row, gui=False).start()
+    try:
+        scene = viewer.scene
+        assert {"two_row_wrist/proximal_row", "two_row_wrist/hand"} <= set(scene.drake.nodes)
+        for i in (0, 180):
+            state = scene.frame_state(i)
+            engine = clone_at(two_row, i)
+            for name in ("human_hand_cuff", "exo_hand_cuff", "hand"):
+                drawn = scene.system.frames[name].CalcPoseInWorld(scene.context)
+                expected = two_row.case.system.frames[name].CalcPoseInWorld(engine)
+                assert drawn.IsNearlyEqualTo(expected, 1e-12), (name, i)
+            assert np.allclose(state["human_centre"], 1e-3 * two_row.case.human_centre_mm[i])
+    finally:
+        viewer.close()
+
+
 def test_every_design_is_drawn_from_its_plant_positions(comparison, runs_all):
     """The drawn plant (with a SceneGraph) has the engine's position layout: the cuffs
     land where the engine's plant puts them, for every design, mount and sample."""
@@ -207,7 +227,7 @@ def test_every_design_is_drawn_from_its_plant_positions(comparison, runs_all):
         for i in (0, 180, len(run.plant_trajectory.time_s) - 1):
             scene.set_sample(i)
             engine = clone_at(run, i)
-            for name in ("exo_hand_cuff", "exo_forearm_cuff", "human_hand_cuff", "carpus"):
+            for name in ("exo_hand_cuff", "exo_forearm_cuff", "human_hand_cuff", "hand"):
                 drawn = scene.system.frames[name].CalcPoseInWorld(scene.context)
                 expected = run.case.system.frames[name].CalcPoseInWorld(engine)
                 assert drawn.IsNearlyEqualTo(expected, 1e-12), (run.design.name, name, i)
