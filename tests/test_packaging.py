@@ -6,8 +6,9 @@ import sys
 import zipfile
 from pathlib import Path
 
-from misalign.system import HUMAN_MODEL_URL, models_directory
 from misalign.designs import DESIGNS
+from misalign.humans import HUMANS
+from misalign.system import models_directory
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -17,7 +18,7 @@ def test_wheel_carries_models_and_studies(tmp_path):
                     str(tmp_path), str(REPO)], check=True, capture_output=True, timeout=300)
     (wheel,) = tmp_path.glob("misalign-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    urls = [HUMAN_MODEL_URL] + [design.model_url for design in DESIGNS.values()]
+    urls = [model.model_url for model in (*HUMANS.values(), *DESIGNS.values())]
     for url in urls:
         assert "misalign/models/" + url.removeprefix("package://misalign/") in names
     for shipped in ("misalign/studies/protocol_trial.csv", "misalign/studies/fixed_axis.toml",
@@ -31,5 +32,5 @@ def test_wheel_carries_models_and_studies(tmp_path):
 
 def test_package_urls_resolve_to_the_shipped_files():
     directory = Path(models_directory())
-    for url in [HUMAN_MODEL_URL] + [design.model_url for design in DESIGNS.values()]:
+    for url in [model.model_url for model in (*HUMANS.values(), *DESIGNS.values())]:
         assert (directory / url.removeprefix("package://misalign/")).is_file()
