@@ -31,24 +31,6 @@ def _load(R, p, k):
 
 
 @fast
-def _store(R, p, k, X):
-    R[k, 0, 0], R[k, 0, 1], R[k, 0, 2] = X[0], X[1], X[2]
-    R[k, 1, 0], R[k, 1, 1], R[k, 1, 2] = X[3], X[4], X[5]
-    R[k, 2, 0], R[k, 2, 1], R[k, 2, 2] = X[6], X[7], X[8]
-    p[k, 0], p[k, 1], p[k, 2] = X[9], X[10], X[11]
-
-
-@fast
-def _vector(a, k):
-    return (a[k, 0], a[k, 1], a[k, 2])
-
-
-@fast
-def _set_vector(a, k, u):
-    a[k, 0], a[k, 1], a[k, 2] = u[0], u[1], u[2]
-
-
-@fast
 def _mul(A, B):
     """Pose product A B."""
     return (A[0] * B[0] + A[1] * B[3] + A[2] * B[6],
