@@ -35,6 +35,19 @@ def build_argument_parser():
     parser = OneLineErrorParser(prog="python -m misalign.study", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     add_study_arguments(parser)
+    group = parser.add_argument_group("study files (cohorts, sweeps, optimisation on Dask)")
+    group.add_argument("--study", default=None, metavar="TOML",
+                       help="run a study file: designs x human and d2 models x trajectories "
+                            "x a synthetic cohort x swept parameters, plus design "
+                            "optimisations, on Dask; writes cases.parquet/csv, "
+                            "optimisation.csv and report.html into --out (default "
+                            "results/NAME) and resumes an interrupted run (see README)")
+    group.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="worker processes of the local Dask cluster (default: the "
+                            "machine's cores)")
+    group.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786 "
+                            "(started with dask scheduler and dask worker)")
     parser.add_argument(
         "--out", default=None, metavar="DIR",
         help="output directory (default results/DESIGN-MODE-LEVEL, or "
@@ -69,6 +82,13 @@ def main(argv=None):
 
 
 def _main(parser, arguments):
+    if arguments.study is not None or arguments.workers is not None or arguments.scheduler:
+        if arguments.study is None:
+            print(f"{parser.prog}: error: --workers and --scheduler run a study file: "
+                  "give --study FILE", file=sys.stderr)
+            return 2
+        from misalign.study_command import run_study_file
+        return run_study_file(parser.prog, arguments)
     notice = reporter(parser.prog)
     if arguments.design == "list":
         print(design_list())

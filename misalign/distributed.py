@@ -1,0 +1,143 @@
+"""The thin adapter to dask.distributed: a cluster, batches of cases, progress on stderr.
+
+``Cluster(workers=N)`` starts a ``LocalCluster`` on this machine: N worker PROCESSES
+with one thread each (the engine's kernels hold the GIL part of the time, and a
+process keeps its own plant cache), listening on loopback only, no dashboard.
+``Cluster(scheduler="tcp://host:port")`` connects to a running cluster instead (started
+with ``dask scheduler`` and ``dask worker ADDRESS --nworkers N --nthreads 1``, each
+worker in an environment where misalign is installed). ``Cluster.run`` sends the study's
+shared context once (scattered to every worker), submits one task per batch of cases,
+and hands each batch's rows to a callback as it finishes (``as_completed``), printing
+cases done / total, the rate and an ETA on stderr. Results never depend on which
+worker ran what: rows are sorted by case id when the table is written.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+# Each worker runs one case at a time on one core: the compiled kernels' own thread pool
+# (numba) is held to one thread so that N workers use N cores, not N x cores.
+WORKER_ENVIRONMENT = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+                      "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+class ClusterError(RuntimeError):
+    """The cluster cannot be started or reached; one line naming the address."""
+
+
+class Progress:
+    """cases done / total, rate and ETA, on one stderr line (rewritten in a terminal,
+    at most one line a second otherwise)."""
+
+    def __init__(self, total, label="cases", stream=None, interval_s=1.0):
+        self.total, self.label = total, label
+        self.stream = stream or sys.stderr
+        self.done = 0
+        self.start = time.perf_counter()
+        self.last = -math.inf
+        self.interval_s = interval_s
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+
+    def line(self):
+        elapsed = time.perf_counter() - self.start
+        rate = self.done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else math.inf
+        eta_text = f"{eta:.0f} s" if math.isfinite(eta) else "?"
+        percent = 100.0 * self.done / self.total if self.total else 100.0
+        return (f"{self.label} {self.done}/{self.total} ({percent:.0f} %), "
+                f"{rate:.1f} cases/s, ETA {eta_text}")
+
+    def update(self, count):
+        self.done += count
+        now = time.perf_counter()
+        final = self.done >= self.total
+        if self.tty:
+            self.stream.write("\r" + self.line() + ("\n" if final else ""))
+            self.stream.flush()
+        elif final or now - self.last >= self.interval_s:
+            self.stream.write(self.line() + "\n")
+            self.stream.flush()
+            self.last = now
+
+
+class Cluster:
+    """A Dask client on a local or remote cluster (a context manager)."""
+
+    def __init__(self, workers=None, scheduler=None, timeout_s=30):
+        self.workers = workers
+        self.scheduler = scheduler
+        self.timeout_s = timeout_s
+        self.client = self.cluster = None
+
+    def __enter__(self):
+        from distributed import Client, LocalCluster
+        try:
+            if self.scheduler:
+                self.client = Client(self.scheduler, timeout=self.timeout_s,
+                                     set_as_default=False)
+            else:
+                self.cluster = LocalCluster(
+                    n_workers=self.workers or 1, threads_per_worker=1, processes=True,
+                    host="127.0.0.1", dashboard_address=None, silence_logs=50,
+                    env=WORKER_ENVIRONMENT)
+                self.client = Client(self.cluster, set_as_default=False)
+        except (OSError, TimeoutError) as error:
+            self.close()
+            where = f"scheduler {self.scheduler}" if self.scheduler else "a local cluster"
+            text = str(error).splitlines()[0] if str(error) else type(error).__name__
+            raise ClusterError(f"cannot reach {where}: {text}") from None
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def close(self):
+        for thing in (self.client, self.cluster):
+            if thing is not None:
+                try:
+                    thing.close()
+                except Exception:  # noqa: BLE001 - closing is best effort
+                    pass
+        self.client = self.cluster = None
+
+    @property
+    def n_workers(self):
+        return max(1, len(self.client.scheduler_info(n_workers=-1).get("workers", {})))
+
+    def wait_for_workers(self, count=1):
+        try:
+            self.client.wait_for_workers(count, timeout=self.timeout_s)
+        except TimeoutError:
+            raise ClusterError(f"no worker joined the scheduler "
+                               f"{self.scheduler or 'of the local cluster'} within "
+                               f"{self.timeout_s} s") from None
+
+    def scatter(self, value):
+        return self.client.scatter(value, broadcast=True, hash=False)
+
+    def run(self, function, shared, batches, on_batch, progress=None):
+        """Run ``function(shared, batch)`` for every batch; ``on_batch(rows)`` as each
+        finishes. ``shared``: a scattered future (``scatter``)."""
+        from distributed import as_completed
+        futures = [self.client.submit(function, shared, batch, pure=False,
+                                      key=f"misalign-batch-{batch[0].case_id}-{index}-"
+                                          f"{time.monotonic_ns()}")
+                   for index, batch in enumerate(batches)]
+        try:
+            for future in as_completed(futures, loop=self.client.loop):
+                rows = future.result()
+                on_batch(rows)
+                if progress is not None:
+                    progress.update(len(rows))
+        finally:
+            for future in futures:
+                if not future.done():
+                    future.cancel()
+
+    def warm_up(self, function):
+        """Run ``function()`` once on every worker (imports, compiled kernels)."""
+        self.client.run(function)
