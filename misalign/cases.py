@@ -114,6 +114,7 @@ def batches(cases, batch_size):
 
 
 def automatic_batch_size(n_cases, workers):
-    """About eight tasks per worker, at most 64 cases each: per-task overhead stays
-    small and the last tasks still spread over the workers."""
-    return max(1, min(64, math.ceil(n_cases / (8 * max(1, workers)))))
+    """About sixteen tasks per worker, at most 32 cases each: the per-task overhead
+    (milliseconds) stays small against a batch's work, and the last tasks still spread
+    over the workers."""
+    return max(1, min(32, math.ceil(n_cases / (16 * max(1, workers)))))

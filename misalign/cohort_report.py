@@ -1,8 +1,8 @@
 """A study's plots and its self-contained ``report.html`` (PNGs inlined as base64).
 
 * ``distributions.png``: per design, the cohort's distribution (box plot) of the peak
-  hand-strap force and of the peak hand-strap shear stress, at the base value of every
-  swept parameter (when the axis has it; otherwise over all its values);
+  hand-strap force and of the peak hand-strap shear stress, at the swept values nearest
+  the base settings;
 * ``sweep.png``: for each swept parameter, the cohort's median and 95th percentile of
   the peak hand-strap force against it, one line per design;
 * ``comfort.png``: per design, the fraction of the cohort at or above each comfort
@@ -38,6 +38,9 @@ STIFFNESS_NOTE = (
 
 
 def base_value(settings, path):
+    """The base settings' value of a swept path (an alias: its first field's)."""
+    from misalign.study_file import STIFFNESS_ALIASES
+    path = STIFFNESS_ALIASES.get(path, (path,))[0]
     parts = path.split(".")
     if parts[0] == "design":
         from misalign.designs import design_by_name
@@ -48,17 +51,30 @@ def base_value(settings, path):
     return value
 
 
+def reference_value(study, axis):
+    """The swept value nearest the base settings' (the first, if the base has none)."""
+    base = base_value(study.settings, axis.path)
+    if base is None:
+        return axis.values[0]
+    return min(axis.values, key=lambda v: (abs(v - float(base)), v))
+
+
 def at_base(study, rows, except_path=None):
-    """Rows at the base value of every swept axis that has it (except one)."""
+    """Rows at the reference value of every swept axis (except one), without errors."""
     kept = [row for row in rows if not row.get("error")]
     for axis in study.sweep:
         if axis.path == except_path:
             continue
-        base = base_value(study.settings, axis.path)
-        if base is not None and float(base) in axis.values:
-            kept = [row for row in kept if row.get(axis.path) is None
-                    or row[axis.path] == float(base)]
+        value = float(reference_value(study, axis))
+        kept = [row for row in kept if row.get(axis.path) is None or row[axis.path] == value]
     return kept
+
+
+def reference_text(study):
+    if not study.sweep:
+        return ""
+    return "At " + ", ".join(f"{axis.path} = {reference_value(study, axis):g}"
+                             for axis in study.sweep) + " (the swept values nearest the base settings)."
 
 
 def _by_design(study, rows):
@@ -210,7 +226,7 @@ text-align:right}}th{{background:#eee}}pre{{background:#f6f6f6;padding:1em;font-
 <h2>Design questions</h2>{_html_table(answers)}
 {f"<p>{html.escape(STIFFNESS_NOTE)}</p>" if stiffness else ""}
 <h2>Per design over the cohort</h2>
-<p>At the base value of every swept parameter that has it.</p>{_html_table(design_table(study, rows))}
+<p>{html.escape(reference_text(study))}</p>{_html_table(design_table(study, rows))}
 <h2>Plots</h2>{figures}
 <h2>Study</h2><pre>{html.escape(json.dumps(study.to_dict(), indent=2))}</pre>
 <h2>Versions</h2><pre>{html.escape(json.dumps(versions(), indent=2))}</pre>

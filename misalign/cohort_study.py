@@ -42,6 +42,7 @@ class CohortRun:
     failed: int
     wall_s: float
     workers: int
+    phases: dict = None
 
 
 def load_recordings(study: StudyFile):
@@ -131,21 +132,27 @@ def run_cohort_study(study: StudyFile, out_dir, *, workers=None, scheduler=None,
         if after_batch is not None:
             after_batch(computed["count"])
 
+    phases = {"checks_s": time.perf_counter() - started}
     with Cluster(workers=workers, scheduler=scheduler) as cluster:
-        cluster.wait_for_workers(1)
+        cluster.wait_for_workers(workers or 1)
         cluster.warm_up(_warm)
         n_workers = cluster.n_workers
+        phases["cluster_start_s"] = time.perf_counter() - started - phases["checks_s"]
+        mark = time.perf_counter()
         shared = cluster.scatter(context)
 
-        def run(pending, label, size=None):
+        def run(pending, label, size=None, quiet=False):
             if not pending:
                 return
             size = size or study.batch_size or automatic_batch_size(len(pending), n_workers)
-            progress = Progress(len(pending), label=label, stream=progress_stream)
+            progress = None if quiet else Progress(len(pending), label=label,
+                                                   stream=progress_stream)
             cluster.run(evaluate_batch, shared, batches(pending, size), on_batch, progress)
 
         pending = [case for case in cases if not table.done(case.case_id)]
         run(pending, "cases")
+        phases["cases_s"] = time.perf_counter() - mark
+        mark = time.perf_counter()
         optimisations, optimisation_ids = [], []
         for spec in study.optimise:
             from misalign.optimise import run_optimisation
@@ -153,7 +160,8 @@ def run_cohort_study(study: StudyFile, out_dir, *, workers=None, scheduler=None,
             def evaluate(requested):
                 optimisation_ids.extend(case.case_id for case in requested)
                 todo = [case for case in requested if not table.done(case.case_id)]
-                run(todo, f"optimise {spec.kind}",
+                # One objective evaluation is one cohort: too short for a progress bar.
+                run(todo, f"optimise {spec.kind}", quiet=True,
                     size=max(1, math.ceil(len(todo) / (2 * n_workers))))
                 return [table.rows[case.case_id] for case in requested]
 
@@ -163,6 +171,8 @@ def run_cohort_study(study: StudyFile, out_dir, *, workers=None, scheduler=None,
                 aligned_mm=neutral_of(base_d2_model(study.d2_models[0]))))
             if report is not None:
                 report(f"optimise {spec.kind}: {optimisations[-1]['reading']}")
+        phases["optimise_s"] = time.perf_counter() - mark
+    mark = time.perf_counter()
     ids = sorted({case.case_id for case in cases} | set(optimisation_ids))
     rows = table.sorted_rows(ids)
     write_tables(out_dir, rows)
@@ -174,16 +184,18 @@ def run_cohort_study(study: StudyFile, out_dir, *, workers=None, scheduler=None,
         report(f"{len(failed)} of {len(rows)} cases failed (first: case {failed[0]['case_id']}"
                f", {failed[0]['design']}, {failed[0]['subject']}: {failed[0]['error']}); "
                "their rows carry the error and no metrics")
+    phases["write_s"] = time.perf_counter() - mark
     wall_s = time.perf_counter() - started
     run_info = CohortRun(out_dir=out_dir, rows=rows, optimisations=optimisations,
                          computed=computed["count"], reused=len(rows) - computed["count"],
-                         failed=len(failed), wall_s=wall_s, workers=n_workers)
+                         failed=len(failed), wall_s=wall_s, workers=n_workers,
+                         phases=phases)
     atomic_write_text(out_dir / "run.json", json.dumps({
         "study": str(study.path), "name": study.name, "seed": study.seed,
         "cases": len(rows), "grid_cases": len(cases), "computed": run_info.computed,
         "reused_from_journal": run_info.reused, "reused_grid_cases": reused_before,
         "failed": len(failed), "workers": n_workers, "scheduler": scheduler or "local",
-        "wall_s": wall_s, "cases_per_s": (run_info.computed / wall_s if wall_s > 0 else None),
+        "wall_s": wall_s, "phases": phases, "cases_per_s": (run_info.computed / wall_s if wall_s > 0 else None),
         "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "versions": versions()}, indent=2) + "\n")
     return run_info

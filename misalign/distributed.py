@@ -23,6 +23,10 @@ import time
 WORKER_ENVIRONMENT = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
                       "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
+# Dask settings of the local cluster's workers (a remote cluster's are its own: start its
+# workers with DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False for the same effect).
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+
 
 class ClusterError(RuntimeError):
     """The cluster cannot be started or reached; one line naming the address."""
@@ -79,10 +83,14 @@ class Cluster:
                 self.client = Client(self.scheduler, timeout=self.timeout_s,
                                      set_as_default=False)
             else:
-                self.cluster = LocalCluster(
-                    n_workers=self.workers or 1, threads_per_worker=1, processes=True,
-                    host="127.0.0.1", dashboard_address=None, silence_logs=50,
-                    env=WORKER_ENVIRONMENT)
+                import dask
+                # The workers' statistical profiler samples every task's stack from
+                # another thread: it doubled the time of a case on this engine.
+                with dask.config.set(WORKER_CONFIG):
+                    self.cluster = LocalCluster(
+                        n_workers=self.workers or 1, threads_per_worker=1, processes=True,
+                        host="127.0.0.1", dashboard_address=None, silence_logs=50,
+                        env=WORKER_ENVIRONMENT)
                 self.client = Client(self.cluster, set_as_default=False)
         except (OSError, TimeoutError) as error:
             self.close()

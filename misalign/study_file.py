@@ -112,7 +112,9 @@ class OptimiseSpec:
     kind: str
     design: str = "fixed_axis"
     reference: str = "fixed_axis"
-    parameter: str = "hand_strap.axial_stiffness_n_per_mm"
+    # A settings path, a comma list of them (all set to the value) or an alias:
+    # hand_strap.stiffness_n_per_mm sets the axial and the transverse stiffness.
+    parameter: str = "hand_strap.stiffness_n_per_mm"
     low: float | None = None
     high: float | None = None
     percentile: float = bounded(95.0, 50.0, 100.0, why="a high percentile of the cohort")
@@ -230,8 +232,17 @@ def _trajectories(table, where, directory):
     return _checked(spec, where, "trajectories.")
 
 
+# One number for both force stiffnesses of a strap (axial and transverse): an isotropic
+# strap, the way the published interface stiffnesses are quoted.
+STIFFNESS_ALIASES = {f"{strap}.stiffness_n_per_mm": (f"{strap}.axial_stiffness_n_per_mm",
+                                                     f"{strap}.transverse_stiffness_n_per_mm")
+                     for strap in ("hand_strap", "forearm_strap")}
+
+
 def _settings_field(path, where):
-    """(dataclass holding the field, field) of a dotted settings path, or an error."""
+    """The dataclass field of a dotted settings path (an alias: its first field), or an
+    error naming the file and the path."""
+    path = STIFFNESS_ALIASES.get(path, (path,))[0]
     parts = path.split(".")
     if parts[0] == "design":
         from misalign.designs import DESIGNS
@@ -267,6 +278,8 @@ NOT_SWEPT = {"anthropometry.a4_mm": "it is drawn per subject by [cohort]",
 
 def apply_values(settings: StudySettings, values) -> StudySettings:
     """``settings`` with swept values ((path, value), ...) written in (no validation)."""
+    values = [(real, value) for path, value in values
+              for real in STIFFNESS_ALIASES.get(path, (path,))]
     for path, value in values:
         parts = path.split(".")
         if parts[0] == "design":

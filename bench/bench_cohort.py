@@ -1,0 +1,81 @@
+"""Speed of a study file on Dask: 25 subjects x 5 designs x 10 strap stiffnesses at the
+quasi-static level (1250 cases, robot-led, the paper's 40 s protocol at 100 Hz per
+subject), on 1 and on 2 local worker processes in the same run.
+
+Printed: wall time on each (the whole study: cluster start, every case, tables and
+report), the ratio (target >= 1.7x on a 2-core machine), cases per second, and whether
+the 2-worker run is under 60 s; also that both runs wrote the same cases.parquet.
+The machine's load average is printed first: other processes on the two cores take
+their share of the ratio.
+
+Run: python bench/bench_cohort.py [--subjects 25] [--duration-s 40] [--rate-hz 100]
+"""
+
+import argparse
+import filecmp
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+STUDY = """
+name = "bench-cohort"
+seed = 0
+designs = "all"
+mode = "robot-led"
+level = "quasi-static"
+[trajectories]
+duration_s = {duration_s}
+cycles = {cycles}
+sample_rate_hz = {rate_hz}
+[cohort]
+subjects = {subjects}
+[sweep]
+"hand_strap.stiffness_n_per_mm" = [0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.1, 3.0, 4.5, 5.0]
+"""
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--subjects", type=int, default=25)
+    parser.add_argument("--duration-s", type=float, default=40.0)
+    parser.add_argument("--rate-hz", type=float, default=100.0)
+    parser.add_argument("--workers", default="1,2")
+    arguments = parser.parse_args(argv)
+    from misalign.cohort_study import run_cohort_study
+    from misalign.study_file import load_study_file
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    work = Path(tempfile.mkdtemp(prefix="bench-cohort-"))
+    try:
+        study_path = work / "bench.toml"
+        study_path.write_text(STUDY.format(
+            subjects=arguments.subjects, duration_s=arguments.duration_s,
+            cycles=max(1, round(arguments.duration_s / 4.0)), rate_hz=arguments.rate_hz))
+        study = load_study_file(study_path)
+        walls = {}
+        for workers in [int(w) for w in arguments.workers.split(",")]:
+            out = work / f"out-{workers}"
+            start = time.perf_counter()
+            run = run_cohort_study(study, out, workers=workers, progress_stream=sys.stderr)
+            walls[workers] = time.perf_counter() - start
+            print(f"{workers} worker(s): {len(run.rows)} cases in {walls[workers]:.1f} s, "
+                  f"{len(run.rows) / walls[workers]:.1f} cases/s; phases "
+                  + ", ".join(f"{k} {v:.1f}" for k, v in run.phases.items()))
+        if 1 in walls and 2 in walls:
+            ratio = walls[1] / walls[2]
+            print(f"speed-up 2 vs 1 workers: {ratio:.2f}x   target >= 1.7: "
+                  f"{'PASS' if ratio >= 1.7 else 'MISS'}")
+            print(f"2 workers under 60 s: {'PASS' if walls[2] < 60 else 'MISS'} "
+                  f"({walls[2]:.1f} s)")
+            same = filecmp.cmp(work / "out-1" / "cases.parquet", work / "out-2" / "cases.parquet",
+                               shallow=False)
+            print(f"cases.parquet identical on 1 and 2 workers: {same}")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
