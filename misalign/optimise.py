@@ -221,7 +221,8 @@ def optimise_strap_stiffness(spec: OptimiseSpec, objective: CohortObjective, com
         f"is {answer:.3f} N/mm{note}; {binding.replace('_peak_kpa', '').replace('_', ' ')} "
         f"binds. The loads grow with stiffness (monotone on the grid: "
         f"{'yes' if result['monotone'] else 'NO'}), so the thresholds bound the stiffness "
-        "from above: the softest strap always passes and is no answer")
+        f"from above; the softest, {grid[0]:g} N/mm, "
+        f"{'passes, so the softest that passes would be no answer' if result['softest_passes'] else 'fails'}")
     return result
 
 
