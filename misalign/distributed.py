@@ -28,6 +28,10 @@ WORKER_ENVIRONMENT = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
+# How long to wait for a scheduler to answer, or for the first worker to join (s).
+CONNECT_TIMEOUT_S = 30
+
+
 class ClusterError(RuntimeError):
     """The cluster cannot be started or reached; one line naming the address."""
 
@@ -70,10 +74,10 @@ class Progress:
 class Cluster:
     """A Dask client on a local or remote cluster (a context manager)."""
 
-    def __init__(self, workers=None, scheduler=None, timeout_s=30):
+    def __init__(self, workers=None, scheduler=None, timeout_s=None):
         self.workers = workers
         self.scheduler = scheduler
-        self.timeout_s = timeout_s
+        self.timeout_s = CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
         self.client = self.cluster = None
 
     def __enter__(self):
@@ -114,7 +118,11 @@ class Cluster:
 
     @property
     def n_workers(self):
-        return max(1, len(self.client.scheduler_info(n_workers=-1).get("workers", {})))
+        try:
+            info = self.client.scheduler_info(n_workers=-1)
+        except TypeError:  # before distributed 2025.4 every worker was listed anyway
+            info = self.client.scheduler_info()
+        return max(1, len(info.get("workers", {})))
 
     def wait_for_workers(self, count=1):
         try:

@@ -46,8 +46,17 @@ class CohortObjective:
         self.study, self.subjects, self.evaluate = study, subjects, evaluate
         self.evaluations = 0
         self.cases = 0
+        self.seen = {}
 
     def rows(self, stage, design, values):
+        """One row per subject (and trajectory); a point asked for again is not
+        evaluated again."""
+        key = (stage, design, tuple(values))
+        if key not in self.seen:
+            self.seen[key] = self._evaluate(stage, design, values)
+        return self.seen[key]
+
+    def _evaluate(self, stage, design, values):
         human, d2_model = self.study.humans[0], self.study.d2_models[0]
         cases = [optimisation_case(stage, design, human, d2_model, trajectory, subject,
                                    values)

@@ -1,0 +1,399 @@
+"""Study files on Dask: validation before any case, identical tables on 1 and 2 workers
+and on a loopback scheduler, resume after a kill, errors in rows, the optimisations.
+
+Every study here is small on purpose (a few subjects, 4 s trials at 50 Hz): the
+properties tested (bytes, ids, resume, monotonicity) do not depend on the size."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import run_study_command
+
+REPO = Path(__file__).resolve().parents[1]
+
+SMALL = """
+name = "small"
+seed = 7
+designs = ["fixed_axis", "passive_slider"]
+level = "quasi-static"
+batch_size = 2
+[trajectories]
+duration_s = 4.0
+cycles = 1
+sample_rate_hz = 50.0
+[cohort]
+subjects = 3
+[sweep]
+"hand_strap.stiffness_n_per_mm" = [1.0, 2.0]
+"design.passive_slider.friction_n" = [0.0, 2.0]
+"""
+
+
+def write_study(directory, text, name="study.toml"):
+    path = Path(directory) / name
+    path.write_text(text)
+    return path
+
+
+def table_rows(out):
+    from misalign.case_table import read_table
+    return read_table(out / "cases.parquet")
+
+
+@pytest.fixture(scope="module")
+def one_worker(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("one")
+    study = write_study(directory, SMALL)
+    status, stdout, stderr = run_study_command(["--study", study, "--workers", 1,
+                                                "--out", directory / "out"])
+    assert status == 0, stderr
+    return directory, study, directory / "out", stdout, stderr
+
+
+def test_a_study_expands_to_the_grid_with_units_seeds_and_versions(one_worker):
+    _, _, out, stdout, stderr = one_worker
+    rows = table_rows(out)
+    # fixed_axis: 3 subjects x 2 stiffnesses; passive_slider: x 2 frictions as well.
+    assert len(rows) == 3 * 2 + 3 * 2 * 2
+    assert [r["case_id"] for r in rows] == sorted(r["case_id"] for r in rows)
+    assert {r["design"] for r in rows} == {"fixed_axis", "passive_slider"}
+    assert all(r["error"] == "" for r in rows)
+    assert all(r["study_seed"] == 7 for r in rows)
+    fixed = [r for r in rows if r["design"] == "fixed_axis"]
+    assert all(r["design.passive_slider.friction_n"] is None for r in fixed)
+    columns = set(rows[0])
+    for name in ("hand_force_peak_n", "hand_shear_peak_kpa", "hand_pressure_peak_kpa",
+                 "hand_strap.stiffness_n_per_mm", "a4_mm", "d2_offset_mm", "subject_seed",
+                 "version_misalign", "version_drake", "exo_centre_mm"):
+        assert name in columns
+    # The exo is aligned at the BASE model's neutral centre (18 mm), whatever the
+    # subject's offset.
+    assert {r["exo_centre_mm"] for r in rows} == {18.0}
+    assert "cases 18/18" in stderr
+    for name in ("cases.csv", "optimisation.csv", "report.html", "run.json",
+                 "distributions.png", "sweep.png", "comfort.png"):
+        assert (out / name).is_file()
+    run = json.loads((out / "run.json").read_text())
+    assert run["computed"] == 18 and run["reused_from_journal"] == 0
+
+
+def test_swept_stiffness_reaches_the_case(one_worker):
+    """Robot-led on a rigid mount the strap's stretch is the cuff offset whatever its
+    stiffness, so an isotropic strap twice as stiff pushes exactly twice as hard (to
+    rounding: 1e-9 relative)."""
+    rows = [r for r in table_rows(one_worker[2]) if r["design"] == "fixed_axis"]
+    by = {(r["subject"], r["hand_strap.stiffness_n_per_mm"]): r for r in rows}
+    for subject in {r["subject"] for r in rows}:
+        soft, stiff = by[subject, 1.0], by[subject, 2.0]
+        assert stiff["hand_force_peak_n"] == pytest.approx(2 * soft["hand_force_peak_n"],
+                                                           rel=1e-9)
+        assert stiff["hand_disp_peak_mm"] == pytest.approx(soft["hand_disp_peak_mm"], rel=1e-9)
+    # ... and subjects differ (their a4, offset and drift are drawn).
+    assert len({r["d2_offset_mm"] for r in rows}) == 3
+
+
+def test_two_workers_give_the_same_table_bit_for_bit(one_worker, tmp_path):
+    directory, study, out_one, _, _ = one_worker
+    status, _, stderr = run_study_command(["--study", study, "--workers", 2,
+                                           "--out", tmp_path / "out"])
+    assert status == 0, stderr
+    for name in ("cases.parquet", "cases.csv"):
+        assert (tmp_path / "out" / name).read_bytes() == (out_one / name).read_bytes()
+
+
+def test_subjects_come_from_the_seed_not_the_cohort_size_or_scheduling():
+    from misalign.cases import cohort
+    from misalign.study_file import parse_study
+    import tomllib
+
+    def subjects(text):
+        return cohort(parse_study(tomllib.loads(text), Path("x.toml")))
+
+    three = subjects(SMALL)
+    five = subjects(SMALL.replace("subjects = 3", "subjects = 5"))
+    assert five[:3] == three
+    other = subjects(SMALL.replace("seed = 7", "seed = 8"))
+    assert other[0].d2_offset_mm != three[0].d2_offset_mm
+    offsets = [s.d2_offset_mm for s in subjects(SMALL.replace("subjects = 3", "subjects = 400"))]
+    # The paper's held-out error, -0.39 +- 3.14 mm: 400 draws land within 4 standard
+    # errors of the mean (0.63 mm) and 15 % of the SD.
+    assert abs(np.mean(offsets) + 0.39) < 4 * 3.14 / np.sqrt(400)
+    assert np.std(offsets) == pytest.approx(3.14, rel=0.15)
+
+
+@pytest.fixture
+def loopback_cluster(tmp_path):
+    """A real scheduler and a worker process with two worker processes (one thread
+    each), on loopback, as `dask scheduler` / `dask worker` would start them."""
+    scheduler_file = tmp_path / "scheduler.json"
+    environment = {**os.environ, "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
+    processes = [subprocess.Popen(
+        [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+         "--port", "0", "--no-dashboard", "--scheduler-file", str(scheduler_file)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=environment)]
+    try:
+        deadline = time.monotonic() + 30
+        while not scheduler_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(scheduler_file.read_text())["address"]
+        processes.append(subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "2",
+             "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=environment))
+        from distributed import Client
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address
+    finally:
+        for process in reversed(processes):
+            process.terminate()
+        for process in reversed(processes):
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                process.kill()
+
+
+def test_a_loopback_scheduler_with_two_workers_gives_the_same_table(one_worker,
+                                                                   loopback_cluster, tmp_path):
+    _, study, out_one, _, _ = one_worker
+    status, _, stderr = run_study_command(["--study", study, "--scheduler", loopback_cluster,
+                                           "--out", tmp_path / "out"])
+    assert status == 0, stderr
+    run = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert run["workers"] == 2 and run["scheduler"] == loopback_cluster
+    assert (tmp_path / "out" / "cases.parquet").read_bytes() == \
+        (out_one / "cases.parquet").read_bytes()
+
+
+RESUMABLE = """
+name = "resumable"
+seed = 1
+designs = ["fixed_axis_tuned"]
+level = "quasi-static"
+batch_size = 1
+[trajectories]
+duration_s = 8.0
+cycles = 2
+sample_rate_hz = 100.0
+[cohort]
+subjects = 8
+"""
+
+
+def test_a_killed_study_resumes_without_redoing_finished_cases(tmp_path):
+    """SIGTERM once the first batches are journaled; the rerun computes only the rest
+    and writes the table an uninterrupted run writes."""
+    study = write_study(tmp_path, RESUMABLE)
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "misalign.study", "--study", str(study),
+                                "--workers", "1", "--out", str(out)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               cwd=tmp_path)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        if len(list((out / "journal").glob("batch-*.json"))) >= 2:
+            break
+        time.sleep(0.02)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 143, stderr
+    assert "resumes" in stderr and len(stderr.strip().splitlines()[-1]) < 300
+    assert not (out / "cases.parquet").exists()
+    journaled = sum(len(p.read_text().splitlines()) for p in (out / "journal").glob("batch-*"))
+    assert 2 <= journaled < 8
+
+    status, _, stderr = run_study_command(["--study", study, "--workers", 1, "--out", out])
+    assert status == 0, stderr
+    run = json.loads((out / "run.json").read_text())
+    assert run["reused_grid_cases"] == journaled
+    assert run["computed"] == 8 - journaled
+    status, _, stderr = run_study_command(["--study", study, "--workers", 1,
+                                           "--out", tmp_path / "whole"])
+    assert status == 0, stderr
+    assert (out / "cases.parquet").read_bytes() == (tmp_path / "whole" / "cases.parquet").read_bytes()
+    assert (out / "cases.csv").read_bytes() == (tmp_path / "whole" / "cases.csv").read_bytes()
+
+
+def test_another_study_in_the_same_directory_is_refused(one_worker):
+    directory, _, out, _, _ = one_worker
+    other = write_study(directory, SMALL.replace("seed = 7", "seed = 9"), "other.toml")
+    status, _, stderr = run_study_command(["--study", other, "--workers", 1, "--out", out])
+    assert status == 2
+    assert len(stderr.strip().splitlines()) == 1 and "another study" in stderr
+
+
+BAD = [
+    ("unknown top field", 'nmae = "x"\n', "unknown field 'nmae'"),
+    ("unknown design", 'designs = ["fixed_axle"]\n', "unknown 'fixed_axle'"),
+    ("sweep path", '[sweep]\n"hand_strap.axial_stifness_n_per_mm" = [1]\n',
+     "axial_stifness_n_per_mm"),
+    ("sweep range", '[sweep]\n"hand_strap.axial_stiffness_n_per_mm" = [1, 500]\n',
+     "hand_strap.axial_stiffness_n_per_mm"),
+    ("sweep design not studied", 'designs = ["fixed_axis"]\n[sweep]\n'
+     '"design.passive_slider.friction_n" = [1]\n', "not among the study's designs"),
+    ("sweep a4", '[sweep]\n"anthropometry.a4_mm" = [170]\n', "drawn per subject"),
+    ("cohort value", '[cohort]\nsubjects = 0\n', "cohort.subjects"),
+    ("cohort type", '[cohort]\nd2_offset_sd_mm = "big"\n', "d2_offset_sd_mm"),
+    ("glob", '[trajectories]\nfiles = ["nothing-*.csv"]\n', "matches no file"),
+    ("optimise kind", '[[optimise]]\nkind = "everything"\n', "field kind"),
+    ("optimise bounds", '[[optimise]]\nkind = "centre"\nlow = 30.0\nhigh = 20.0\n', "low < high"),
+    ("d2 model", 'd2_models = ["no-such-model"]\n', "d2_models"),
+    ("settings field", '[settings.hand_strap]\ncontact_area_cm2 = 0.0\n', "contact_area_cm2"),
+    ("level", 'level = "fast"\n', "field level"),
+    ("not toml", 'designs = [\n', "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("text, words", [(t, w) for _, t, w in BAD],
+                         ids=[name for name, _, _ in BAD])
+def test_a_bad_study_file_is_one_line_exit_2_before_any_case(text, words, tmp_path,
+                                                              monkeypatch):
+    import misalign.cohort_study
+    ran = []
+    monkeypatch.setattr(misalign.cohort_study, "Cluster",
+                        lambda **kw: ran.append(kw) or pytest.fail("a cluster was started"))
+    study = write_study(tmp_path, text)
+    status, stdout, stderr = run_study_command(["--study", study, "--out", tmp_path / "out"])
+    assert status == 2
+    assert len(stderr.strip().splitlines()) == 1, stderr
+    assert str(study) in stderr and words in stderr
+    assert not (tmp_path / "out").exists() and not ran
+
+
+def test_flags_that_do_not_go_with_a_study_file(tmp_path):
+    study = write_study(tmp_path, SMALL)
+    for argv in (["--study", study, "--design", "fixed_axis"],
+                 ["--study", study, "--workers", 0],
+                 ["--study", study, "--workers", 2, "--scheduler", "tcp://127.0.0.1:1"],
+                 ["--workers", 2]):
+        status, _, stderr = run_study_command(argv + ["--out", tmp_path / "out"])
+        assert status == 2 and len(stderr.strip().splitlines()) == 1, (argv, stderr)
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_unreachable_scheduler_is_one_line(tmp_path, monkeypatch):
+    import misalign.distributed
+    monkeypatch.setattr(misalign.distributed, "CONNECT_TIMEOUT_S", 2)
+    study = write_study(tmp_path, SMALL)
+    status, _, stderr = run_study_command(["--study", study, "--scheduler",
+                                           "tcp://127.0.0.1:9", "--out", tmp_path / "out"])
+    assert status == 2 and len(stderr.strip().splitlines()) == 1
+    assert "tcp://127.0.0.1:9" in stderr
+
+
+
+FAILING = """
+name = "failing"
+seed = 4
+designs = ["fixed_axis"]
+level = "quasi-static"
+[trajectories]
+duration_s = 4.0
+cycles = 1
+sample_rate_hz = 50.0
+[cohort]
+subjects = 6
+d2_offset_mean_mm = 10.0
+d2_offset_sd_mm = 10.0
+"""
+
+
+def test_numerical_trouble_in_a_case_is_recorded_in_its_row(tmp_path):
+    """Subjects whose centre leaves the plausible 0-40 mm (offsets of +10 +- 10 mm on
+    a 10-26 mm model) fail alone: their rows carry the error and no metrics, the others
+    run, the study says so in one note and exits 0."""
+    study = write_study(tmp_path, FAILING)
+    status, _, stderr = run_study_command(["--study", study, "--workers", 1,
+                                           "--out", tmp_path / "out"])
+    assert status == 0, stderr
+    rows = table_rows(tmp_path / "out")
+    failed = [r for r in rows if r["error"]]
+    assert 0 < len(failed) < len(rows)
+    assert all("plausible range" in r["error"] and r["hand_force_peak_n"] is None
+               for r in failed)
+    assert all(r["d2_offset_mm"] > 15 for r in failed)
+    assert all(r["hand_force_peak_n"] > 0 for r in rows if not r["error"])
+    assert f"{len(failed)} of {len(rows)} cases failed" in stderr
+
+
+OPTIMISED = """
+name = "optimised"
+seed = 4
+designs = ["fixed_axis", "passive_slider"]
+level = "quasi-static"
+[trajectories]
+duration_s = 4.0
+cycles = 1
+sample_rate_hz = 50.0
+[cohort]
+subjects = 6
+[[optimise]]
+kind = "centre"
+[[optimise]]
+kind = "slider_friction"
+design = "passive_slider"
+[[optimise]]
+kind = "strap_stiffness"
+"""
+
+
+@pytest.fixture(scope="module")
+def optimised(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("optimised")
+    study = write_study(directory, OPTIMISED)
+    status, _, stderr = run_study_command(["--study", study, "--workers", 2,
+                                           "--out", directory / "out"])
+    assert status == 0, stderr
+    return directory / "out", json.loads((directory / "out" / "optimisation.json").read_text())
+
+
+def test_the_centre_optimum_beats_every_grid_centre_and_the_aligned_one(optimised):
+    out, results = optimised
+    centre = next(r for r in results if r["kind"] == "centre")
+    assert 8.0 <= centre["answer"] <= 28.0
+    assert centre["objective"] <= min(value for _, value in centre["grid"])
+    assert centre["objective"] <= centre["reference"]
+    # Its cases are in the table, one per subject and evaluation.
+    rows = table_rows(out)
+    assert sum(r["stage"] == "opt-centre-fixed_axis" for r in rows) == centre["cases"]
+    assert centre["cases"] == 6 * centre["evaluations"]
+
+
+def test_the_slider_stops_helping_where_its_benefit_vanishes(optimised):
+    _, results = optimised
+    friction = next(r for r in results if r["kind"] == "slider_friction")
+    assert friction["monotone"] is True
+    assert friction["frictionless_benefit"] > 1.0
+    assert 0 < friction["half_benefit_friction_n"] < friction["answer"] <= 20.0
+    # Beyond the answer the benefit is (all but) gone; before half of it, it is not.
+    grid = friction["grid"]
+    assert all(b <= 0.02 * friction["frictionless_benefit"] + 1e-9
+               for f, b in grid if f > friction["answer"] + 0.05)
+    assert all(b > 0.5 * friction["frictionless_benefit"]
+               for f, b in grid if f < friction["half_benefit_friction_n"] - 0.05)
+
+
+def test_the_stiffest_comfortable_strap_and_the_monotonicity(optimised):
+    """The loads grow with stiffness (checked on the grid); the answer is the stiffest
+    strap that passes: just below it passes, just above it fails (to the tolerance)."""
+    out, results = optimised
+    stiffness = next(r for r in results if r["kind"] == "strap_stiffness")
+    assert stiffness["monotone"] is True and stiffness["softest_passes"] is True
+    assert 0.2 < stiffness["answer"] < 5.0
+    shear = {k: s for k, s, _ in stiffness["grid"]}
+    assert all(s < 3.1 for k, s in shear.items() if k < stiffness["answer"])
+    assert all(s >= 3.1 or p >= 4.0 for k, s, p in stiffness["grid"]
+               if k > stiffness["answer"] + 0.01)
+    report = (out / "report.html").read_text()
+    assert "STIFFEST" in report and "vacuous" in report
+    assert "<img" in report and "http" not in report.split("<body>")[1].split("<h2>Study")[0]
