@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parents[1]
 SMALL = """
 name = "small"
 seed = 7
-designs = ["fixed_axis", "passive_slider"]
+designs = ["fixed_axis", "fixed_axis_tuned", "passive_slider"]
 level = "quasi-static"
 batch_size = 2
 [trajectories]
@@ -62,10 +62,10 @@ def one_worker(tmp_path_factory):
 def test_a_study_expands_to_the_grid_with_units_seeds_and_versions(one_worker):
     _, _, out, stdout, stderr = one_worker
     rows = table_rows(out)
-    # fixed_axis: 3 subjects x 2 stiffnesses; passive_slider: x 2 frictions as well.
-    assert len(rows) == 3 * 2 + 3 * 2 * 2
+    # fixed_axis(_tuned): 3 subjects x 2 stiffnesses; passive_slider: x 2 frictions.
+    assert len(rows) == 2 * 3 * 2 + 3 * 2 * 2
     assert [r["case_id"] for r in rows] == sorted(r["case_id"] for r in rows)
-    assert {r["design"] for r in rows} == {"fixed_axis", "passive_slider"}
+    assert {r["design"] for r in rows} == {"fixed_axis", "fixed_axis_tuned", "passive_slider"}
     assert all(r["error"] == "" for r in rows)
     assert all(r["study_seed"] == 7 for r in rows)
     fixed = [r for r in rows if r["design"] == "fixed_axis"]
@@ -76,14 +76,20 @@ def test_a_study_expands_to_the_grid_with_units_seeds_and_versions(one_worker):
                  "version_misalign", "version_drake", "exo_centre_mm"):
         assert name in columns
     # The exo is aligned at the BASE model's neutral centre (18 mm), whatever the
-    # subject's offset.
-    assert {r["exo_centre_mm"] for r in rows} == {18.0}
-    assert "cases 18/18" in stderr
+    # subject's offset; fixed_axis_tuned's centre is fitted once per subject.
+    assert {r["exo_centre_mm"] for r in rows if r["design"] != "fixed_axis_tuned"} == {18.0}
+    tuned = {}
+    for r in rows:
+        if r["design"] == "fixed_axis_tuned":
+            tuned.setdefault(r["subject"], set()).add(r["exo_centre_mm"])
+    assert all(len(centres) == 1 for centres in tuned.values())
+    assert len({c for centres in tuned.values() for c in centres}) == 3
+    assert "cases 24/24" in stderr
     for name in ("cases.csv", "optimisation.csv", "report.html", "run.json",
                  "distributions.png", "sweep.png", "comfort.png"):
         assert (out / name).is_file()
     run = json.loads((out / "run.json").read_text())
-    assert run["computed"] == 18 and run["reused_from_journal"] == 0
+    assert run["computed"] == 24 and run["reused_from_journal"] == 0
 
 
 def test_swept_stiffness_reaches_the_case(one_worker):
