@@ -37,6 +37,46 @@ subjects = {subjects}
 """
 
 
+def _plain_share(study_path, start, stop, barrier, results):
+    """One process's work in the plain-process baseline (no Dask)."""
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+    from misalign.case_run import evaluate_batch
+    from misalign.cases import grid_cases
+    from misalign.cohort_study import study_context
+    from misalign.study_file import load_study_file
+    study = load_study_file(study_path)
+    cases = grid_cases(study)[start:stop]
+    context = study_context(study, {})
+    evaluate_batch(context, cases[:2])          # imports, plants, compiled kernels
+    barrier.wait()                              # both start the clock together
+    begin = time.time()
+    evaluate_batch(context, cases)
+    results.put((begin, time.time()))
+
+
+def plain_process_capacity(study_path, cases=200, first=500):
+    """The machine's own parallel capacity on this work: the same cases (passive_slider,
+    the grid's 500th on) in one plain process, then split over two at once
+    (multiprocessing, no Dask; started, warmed up, then timed together). Other jobs on
+    the cores lower it, and the Dask ratio cannot beat it."""
+    import multiprocessing
+    context = multiprocessing.get_context("spawn")
+    walls = []
+    for shares in ([(first, first + cases)],
+                   [(first, first + cases // 2), (first + cases // 2, first + cases)]):
+        barrier, results = context.Barrier(len(shares)), context.Queue()
+        processes = [context.Process(target=_plain_share,
+                                     args=(study_path, a, b, barrier, results))
+                     for a, b in shares]
+        for process in processes:
+            process.start()
+        spans = [results.get() for _ in processes]
+        for process in processes:
+            process.join()
+        walls.append(max(e for _, e in spans) - min(b for b, _ in spans))
+    return walls
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--subjects", type=int, default=25)
@@ -54,6 +94,10 @@ def main(argv=None):
             subjects=arguments.subjects, duration_s=arguments.duration_s,
             cycles=max(1, round(arguments.duration_s / 4.0)), rate_hz=arguments.rate_hz))
         study = load_study_file(study_path)
+        one, two = plain_process_capacity(study_path)
+        print(f"plain processes, no Dask (200 passive_slider cases): 1 process {one:.2f} s, "
+              f"2 processes (each half) {two:.2f} s: this machine gives two processes "
+              f"{one / two:.2f}x now, the ceiling for the Dask ratio below")
         walls = {}
         for workers in [int(w) for w in arguments.workers.split(",")]:
             out = work / f"out-{workers}"
