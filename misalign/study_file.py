@@ -50,6 +50,7 @@ import glob
 import hashlib
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -432,8 +433,9 @@ def parse_study(table: dict, path: Path, text_sha256: str = "") -> StudyFile:
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or not 0 <= batch_size <= 10000:
         raise SettingsError(f"{where}: field batch_size must be an integer within 0..10000 "
                             f"(0: chosen from the case count), got {batch_size!r}")
-    if not isinstance(name, str) or not name.strip():
-        raise SettingsError(f"{where}: field name must be a non-empty string, got {name!r}")
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}", name):
+        raise SettingsError(f"{where}: field name must be letters, digits, '.', '_' or '-' "
+                            f"(it names the output directory results/NAME), got {name!r}")
     cohort = _checked(_build(CohortSpec, _table(table.get("cohort", {}), where, "cohort"),
                              f"{where} [cohort]"), where, "cohort.")
     trajectories = _trajectories(table.get("trajectories", {}), where, path.parent)

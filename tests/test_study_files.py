@@ -257,6 +257,8 @@ BAD = [
     ("settings field", '[settings.hand_strap]\ncontact_area_cm2 = 0.0\n', "contact_area_cm2"),
     ("level", 'level = "fast"\n', "field level"),
     ("not toml", 'designs = [\n', "not valid TOML"),
+    ("name", 'name = "../elsewhere"\n', "field name"),
+    ("recording", '[trajectories]\nfiles = ["bad.csv"]\n', "bad.csv"),
 ]
 
 
@@ -268,6 +270,7 @@ def test_a_bad_study_file_is_one_line_exit_2_before_any_case(text, words, tmp_pa
     ran = []
     monkeypatch.setattr(misalign.cohort_study, "Cluster",
                         lambda **kw: ran.append(kw) or pytest.fail("a cluster was started"))
+    (tmp_path / "bad.csv").write_text("time_s,rud_deg,fe_deg\n0,0,0\n0.01,0,nan\n")
     study = write_study(tmp_path, text)
     status, stdout, stderr = run_study_command(["--study", study, "--out", tmp_path / "out"])
     assert status == 2
@@ -403,3 +406,31 @@ def test_the_stiffest_comfortable_strap_and_the_monotonicity(optimised):
     report = (out / "report.html").read_text()
     assert "STIFFEST" in report and "vacuous" in report
     assert "<img" in report and "http" not in report.split("<body>")[1].split("<h2>Study")[0]
+
+
+def test_recordings_run_for_every_subject(tmp_path):
+    """Recordings (a glob, relative to the study file) run for every subject with the
+    subject's a4 and offset; the protocol generator can be switched off."""
+    from misalign.protocol import ProtocolSettings, protocol_trajectory
+    from misalign.trajectory import Trajectory, write_trajectory_csv
+    (tmp_path / "recordings").mkdir()
+    for number, rud_drift_deg in enumerate((0.5, 2.0)):
+        time_s, rud_deg, fe_deg = protocol_trajectory(ProtocolSettings(
+            duration_s=4.0, cycles=1, sample_rate_hz=50.0, rud_drift_deg=rud_drift_deg))
+        write_trajectory_csv(tmp_path / "recordings" / f"trial{number}.csv", Trajectory(
+            time_s=time_s, rud_rad=np.radians(rud_deg), fe_rad=np.radians(fe_deg), d2_mm=None,
+            source="test", sample_rate_hz=50.0))
+    study = write_study(tmp_path, SMALL.replace(
+        "[trajectories]", '[trajectories]\nprotocol = false\nfiles = ["recordings/trial*.csv"]')
+        .replace('designs = ["fixed_axis", "fixed_axis_tuned", "passive_slider"]',
+                 'designs = ["fixed_axis"]')
+        .replace('"design.passive_slider.friction_n" = [0.0, 2.0]', ""))
+    status, _, stderr = run_study_command(["--study", study, "--workers", 1,
+                                           "--out", tmp_path / "out"])
+    assert status == 0, stderr
+    rows = table_rows(tmp_path / "out")
+    assert len(rows) == 2 * 3 * 2            # files x subjects x stiffnesses
+    assert {Path(r["trajectory"]).name for r in rows} == {"trial0.csv", "trial1.csv"}
+    forces = {(Path(r["trajectory"]).name, r["subject"], r["hand_strap.stiffness_n_per_mm"]):
+              r["hand_force_peak_n"] for r in rows}
+    assert len(set(forces.values())) == len(forces)
