@@ -4,7 +4,8 @@
   hand-strap force and of the peak hand-strap shear stress, at the swept values nearest
   the base settings;
 * ``sweep.png``: for each swept parameter, the cohort's median and 95th percentile of
-  the peak hand-strap force against it, one line per design;
+  the peak hand-strap force against it, one line per design, and below it the fraction
+  of the cohort at or above the shear and the pressure discomfort thresholds;
 * ``comfort.png``: per design, the fraction of the cohort at or above each comfort
   threshold (hand-strap shear and pressure, discomfort and pain).
 
@@ -122,23 +123,36 @@ def sweep_png(study, rows):
     if not study.sweep:
         return None
     pyplot = _pyplot()
-    figure, axes = pyplot.subplots(1, len(study.sweep), figsize=(5.5 * len(study.sweep), 4.2),
+    figure, axes = pyplot.subplots(2, len(study.sweep), figsize=(5.5 * len(study.sweep), 8.4),
                                    squeeze=False)
-    for ax, axis in zip(axes[0], study.sweep):
+    comfort = study.settings.comfort
+    for column, axis in enumerate(study.sweep):
+        ax, share = axes[0][column], axes[1][column]
         kept = at_base(study, rows, except_path=axis.path)
         for design, group in _by_design(study, kept).items():
             points = sorted({row[axis.path] for row in group if row.get(axis.path) is not None})
             if not points:
                 continue
-            per = [[row[FORCE] for row in group if row.get(axis.path) == v] for v in points]
-            median = [float(np.median(v)) for v in per]
-            p95 = [float(np.percentile(v, 95)) for v in per]
+            per = [[row for row in group if row.get(axis.path) == v] for v in points]
+            median = [float(np.median([r[FORCE] for r in v])) for v in per]
+            p95 = [float(np.percentile([r[FORCE] for r in v], 95)) for v in per]
             line, = ax.plot(points, median, marker="o", label=f"{design} median")
             ax.plot(points, p95, marker="^", linestyle="--", color=line.get_color(),
                     label=f"{design} p95")
+            share.plot(points, [100 * np.mean([r[SHEAR] >= comfort.shear_discomfort_kpa
+                                               for r in v]) for v in per],
+                       marker="o", color=line.get_color(), label=f"{design} shear")
+            share.plot(points, [100 * np.mean([r[PRESSURE] >= comfort.pressure_discomfort_kpa
+                                               for r in v]) for v in per],
+                       marker="s", linestyle=":", color=line.get_color(),
+                       label=f"{design} pressure")
         ax.set_xlabel(axis.path)
         ax.set_ylabel("peak hand-strap force (N)")
         ax.legend(fontsize="x-small")
+        share.set_xlabel(axis.path)
+        share.set_ylabel("% of the cohort at or above discomfort")
+        share.set_ylim(-2, 102)
+        share.legend(fontsize="x-small", ncol=2)
     return _png(figure)
 
 

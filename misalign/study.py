@@ -13,7 +13,14 @@ every parameter) and strap_loads.png into --out and prints the metrics. Several 
 (--design all or a comma list) or d2 models write comparison.csv, comparison.png,
 report.html and each case's files in --out/<design>/, and print one ranked table.
 
+A study file (--study FILE) runs designs x human and d2 models x trajectories x a
+synthetic cohort x swept parameters, plus design optimisations, on Dask (a local
+cluster of --workers processes, or --scheduler ADDRESS) and writes cases.parquet,
+cases.csv, optimisation.csv and report.html; an interrupted one resumes (README, "Cohorts,
+sweeps and design optimisation").
+
 Example:
+    python -m misalign.study --study studies/strap_stiffness_sweep.toml --workers 2
     python -m misalign.study --design fixed_axis
     python -m misalign.study --design all --level quasi-static
     python -m misalign.study --design fixed_axis --mode human-led --level dynamic
