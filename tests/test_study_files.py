@@ -366,6 +366,21 @@ def optimised(tmp_path_factory):
     return directory / "out", json.loads((directory / "out" / "optimisation.json").read_text())
 
 
+def test_a_rerun_finds_every_optimiser_case_in_the_journal(optimised):
+    """The optimisers' cases are named by their content, so a rerun (here on one worker
+    instead of two) asks the same questions, finds every answer in the journal and
+    writes the same bytes."""
+    out, _ = optimised
+    before = {name: (out / name).read_bytes()
+              for name in ("cases.parquet", "cases.csv", "optimisation.json")}
+    status, _, stderr = run_study_command(["--study", out.parent / "study.toml",
+                                           "--workers", 1, "--out", out])
+    assert status == 0, stderr
+    run = json.loads((out / "run.json").read_text())
+    assert run["computed"] == 0 and run["reused_from_journal"] == run["cases"]
+    assert all((out / name).read_bytes() == data for name, data in before.items())
+
+
 def test_the_centre_optimum_beats_every_grid_centre_and_the_aligned_one(optimised):
     out, results = optimised
     centre = next(r for r in results if r["kind"] == "centre")
@@ -386,6 +401,7 @@ def test_the_slider_stops_helping_where_its_benefit_vanishes(optimised):
     assert 0 < friction["half_benefit_friction_n"] < friction["answer"] <= 20.0
     # Beyond the answer the benefit is (all but) gone; before half of it, it is not.
     grid = friction["grid"]
+    # 2 %: twice the 1 % that defines "stopped", for grid points just past the answer.
     assert all(b <= 0.02 * friction["frictionless_benefit"] + 1e-9
                for f, b in grid if f > friction["answer"] + 0.05)
     assert all(b > 0.5 * friction["frictionless_benefit"]
