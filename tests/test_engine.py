@@ -18,6 +18,7 @@ from misalign import oracle
 from misalign.case import EvaluationError
 from misalign.d2 import ConstantD2
 from misalign.designs import DESIGNS
+from misalign.humans import HUMANS
 from misalign.kinematic import LevelError, evaluate_kinematic
 from misalign.quasistatic import solve_quasi_static
 from misalign.readout import read_loads
@@ -175,6 +176,7 @@ def test_perfect_alignment_without_gravity_gives_zero_strap_load(case_key, motio
         assert np.abs(loads.forearm.force_n).max() < 1e-5
 
 
+@pytest.mark.parametrize("human", list(HUMANS))
 @pytest.mark.parametrize("name", list(DESIGNS))
 @hypothesis_settings(max_examples=6, deadline=None)
 @given(offset_mm=st.floats(min_value=-5.0, max_value=5.0),
@@ -182,17 +184,17 @@ def test_perfect_alignment_without_gravity_gives_zero_strap_load(case_key, motio
        fe=st.floats(min_value=np.radians(-40), max_value=np.radians(60)),
        gravity_direction=st.tuples(*(st.floats(min_value=-1.0, max_value=1.0),) * 3).filter(
            lambda v: np.linalg.norm(v) > 0.1))
-def test_straps_carry_exactly_the_devices_weight_at_balance(name, offset_mm, rud, fe,
-                                                            gravity_direction):
+def test_straps_carry_exactly_the_devices_weight_at_balance(name, human, offset_mm, rud,
+                                                            fe, gravity_direction):
     """Physical invariant: at human-led balance the straps' forces on the limb add up to
-    the device's weight, whatever the design, posture, misalignment or gravity's
-    direction. Drake evaluates the forces, independently of the kernel that balanced."""
+    the device's weight, whatever the design, human model, posture, misalignment or
+    gravity's direction. Drake evaluates the forces, independently of the kernel that balanced."""
     from misalign.motion import WristMotion
     gravity = 9.81 * np.asarray(gravity_direction) / np.linalg.norm(gravity_direction)
     motion = WristMotion(*(np.full(1, value) for value in (0.0, 18.0 + offset_mm, rud, fe,
                                                            0.0, 0.0, 0.0)), d2_source="test")
     case = make_case(name, motion, mode="human-led", d2_model=ConstantD2(18.0 + offset_mm),
-                     gravity_in_forearm_m_s2=tuple(gravity))
+                     gravity_in_forearm_m_s2=tuple(gravity), human=human)
     trajectory = solve_quasi_static(case)
     plant, context = case.plant, case.context.Clone()
     plant.SetPositions(context, trajectory.positions[0])
