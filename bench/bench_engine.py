@@ -101,6 +101,13 @@ def main():
                                            5)
         report(f"kinematic level + readout, {name}", rate, "samples/s", baseline=drake_rate,
                baseline_name="Drake per-sample")
+    # The two-row human: four prescribed joints instead of three.
+    two_row = case_for("fixed_axis", long_motion, d2_model, centre_mm, human="two_row")
+    read_loads(two_row, evaluate_kinematic(two_row))
+    rate = arguments.samples / best_of(lambda: read_loads(two_row, evaluate_kinematic(two_row)),
+                                       5)
+    report("kinematic level + readout, fixed_axis/two_row", rate, "samples/s",
+           baseline=drake_rate, baseline_name="Drake per-sample")
 
     # Quasi-static balance over whatever is passive, every design.
     qs_motion = tiled(motion, 40_000)
@@ -114,6 +121,12 @@ def main():
             target = 1e5 if (name, mode) == ("fixed_axis", "human-led") else None
             report(f"quasi-static {mode}, {name}", rate, "samples/s", target=target,
                    baseline=drake_rate, baseline_name="Drake per-sample")
+    qs_two_row = case_for("fixed_axis", qs_motion, d2_model, centre_mm, mode="human-led",
+                          human="two_row")
+    solve_quasi_static(qs_two_row)
+    rate = qs_motion.samples / best_of(lambda: solve_quasi_static(qs_two_row), 2)
+    report("quasi-static human-led, fixed_axis/two_row", rate, "samples/s",
+           baseline=drake_rate, baseline_name="Drake per-sample")
 
     # Dynamic: the 40 s trial.
     for mode in ("robot-led", "human-led"):
