@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.multibody.tree import PrismaticJoint
-from scipy.spatial.transform import Rotation
 
 from misalign.case import PlantTrajectory, StudyCase
 from misalign.tree import StateLoads, evaluate_states
@@ -106,6 +105,8 @@ def read_loads(case: StudyCase, trajectory: PlantTrajectory) -> Loads:
 
 def base_pose(case: StudyCase, positions):
     """(rotation vector (N, 3) rad, translation (N, 3) m) of a floating exo base."""
+    # Imported here: scipy.spatial costs a study without a floating base ~0.17 s.
+    from scipy.spatial.transform import Rotation
     start = case.system.base_body.floating_positions_start()
     wxyz = positions[:, start:start + 4]
     rotation = Rotation.from_quat(wxyz[:, [1, 2, 3, 0]]).as_rotvec()

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from misalign.designs.base import Preparation
 from misalign.designs.fixed_axis import FixedAxisDesign, FixedAxisParameters
@@ -53,6 +52,8 @@ class FixedAxisTunedDesign(FixedAxisDesign):
 
         low = float(np.min(motion.d2_mm)) - parameters.search_margin_mm
         high = float(np.max(motion.d2_mm)) + parameters.search_margin_mm
+        # Imported here: scipy.optimize costs a study that does not tune ~0.3 s to import.
+        from scipy.optimize import minimize_scalar
         result = minimize_scalar(cost, bounds=(low, high), method="bounded",
                                  options={"xatol": parameters.tolerance_mm})
         aligned_cost = cost(centre_mm)

@@ -13,7 +13,6 @@ so through ``report_note``; rejections are one-line TrajectoryErrors naming the 
 from __future__ import annotations
 
 import numpy as np
-import scipy.signal
 
 from misalign.trajectory.reading import RecordedSeries, _cell_error, _list_rows
 from misalign.trajectory.samples import (D2_ENVELOPE_MM, FE_ENVELOPE_DEG,
@@ -213,6 +212,8 @@ def _lowpass_filter(name, time_s, series, sample_rate_hz, lowpass_hz, report_not
                               f"[{lowest_hz:.3g}, {nyquist_hz:g}) Hz (one period per "
                               f"recording, up to the Nyquist frequency at "
                               f"{sample_rate_hz:g} Hz)")
+    # Imported when a filter is asked for: scipy.signal costs every other run ~0.4 s.
+    import scipy.signal
     sections = scipy.signal.butter(LOWPASS_ORDER, lowpass_hz, fs=sample_rate_hz, output="sos")
     # sosfiltfilt's default padding (3 x its tap count) must fit inside the signal.
     taps = 2 * len(sections) + 1 - min((sections[:, 2] == 0).sum(), (sections[:, 5] == 0).sum())
