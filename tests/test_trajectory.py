@@ -408,12 +408,17 @@ def test_jitter_under_one_and_a_half_periods_is_not_reported_as_a_gap(tmp_path):
     assert any("resampled" in m for m in messages)
 
 
-def test_gap_longer_than_max_gap_is_an_error_naming_both_rows(tmp_path):
+def test_gap_longer_than_max_gap_refused_names_both_rows_and_the_flags(tmp_path):
     rows = [("0.0", 0, 0), ("0.01", 0, 0), ("0.30", 0, 0), ("0.31", 0, 0)]
     path = write_csv(tmp_path, csv_from_columns("time_s,rud_deg,fe_deg", rows))
-    load_error(path, "trial.csv rows 3-4", "0.29 s", "max_gap_s = 0.25 s")
-    # A larger max_gap_s accepts the same file, bridging the gap.
+    load_error(path, "trial.csv rows 3-4", "0.29 s", "max_gap_s = 0.25 s", "--on-gap",
+               "--max-gap-s", on_gap="refuse")
+    # Split (the default), both parts are shorter than min_segment_s: refused, naming
+    # the flags that would keep them.
+    load_error(path, "no part lasts min_segment_s = 1 s", "--min-segment-s", "--on-gap bridge")
+    # A larger max_gap_s accepts the same file, bridging the gap; so does --on-gap bridge.
     assert load_trajectory(path, max_gap_s=0.5).samples == 32
+    assert load_trajectory(path, on_gap="bridge").samples == 32
 
 
 # ------------------------------------------------------------------ bad cells

@@ -1,16 +1,22 @@
 """Conditioning a recording as read into uniform samples a Trajectory can hold.
 
-The steps ``load_trajectory`` runs on a ``RecordedSeries``, in order: range checks
-(``check_plausible_ranges``, before anything else touches the values), then
-``condition_recording``: reject time running backwards, merge duplicate timestamps by
-averaging, reject gaps longer than ``max_gap_s`` and report the shorter ones it
-bridges, resample onto the uniform grid by linear interpolation (a file already
-uniform at the rate passes through bit for bit), subtract the neutral posture, and
-low-pass filter with a zero-phase Butterworth. Each step that changes the data says
-so through ``report_note``; rejections are one-line TrajectoryErrors naming the rows.
+The steps ``load_trajectory`` runs on a ``RecordedSeries``, in order: reject time
+running backwards; keep the time window asked for (``--start-s``/``--end-s``);
+subtract the neutral posture (the mean of the first seconds, or of a separate static
+recording); check the ranges on the calibrated angles (``check_plausible_ranges``: a
+handful of samples beyond the envelope are clamped and marked, a unit or frame error is
+refused); merge duplicate timestamps by averaging; split at gaps longer than
+``max_gap_s`` (or bridge them, or refuse: ``on_gap``), dropping parts too short to use;
+resample each part onto its uniform grid by linear interpolation (a part already
+uniform at the rate passes through bit for bit); low-pass filter each part with a
+zero-phase Butterworth. Each step that changes the data says so through
+``report_note``; rejections are one-line TrajectoryErrors naming the rows and the flag
+that would change them.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -19,67 +25,34 @@ from misalign.trajectory.samples import (D2_ENVELOPE_MM, FE_ENVELOPE_DEG,
                                          REGULAR_GRID_TOLERANCE_PERIODS, RUD_ENVELOPE_DEG,
                                          TrajectoryError)
 
-__all__ = ["check_plausible_ranges", "condition_recording", "BRIDGED_GAP_PERIODS",
-           "LOWPASS_ORDER"]
+__all__ = ["check_time_runs_forward", "window_recording", "neutral_offsets",
+           "subtract_offsets", "check_plausible_ranges", "condition_recording",
+           "BRIDGED_GAP_PERIODS", "LOWPASS_ORDER", "GAP_POLICIES", "CLAMP_FRACTION_LIMIT",
+           "MAX_SAMPLES"]
 
 # Gaps up to this many sample periods are ordinary jitter; longer ones are reported.
 BRIDGED_GAP_PERIODS = 1.5
 
 LOWPASS_ORDER = 4
 
+# What a gap longer than max_gap_s does: split the recording there into segments
+# studied separately (default), bridge it by interpolation, or refuse the recording.
+GAP_POLICIES = ("split", "bridge", "refuse")
 
-# ----------------------------------------------------------------------- range checks
+# Up to this fraction of an angle's samples beyond the envelope are clamped to it and
+# marked (a sensor spike, a moment past the widened range of motion); more is not a
+# wrist but a unit, sign, zero or frame error, and is refused.
+CLAMP_FRACTION_LIMIT = 0.01
+# Beyond +-180 deg a value is no angle of a joint in this unit at all.
+ANGLE_LIMIT_DEG = 180.0
 
-def check_plausible_ranges(recording: RecordedSeries):
-    """Raise TrajectoryError at the first row whose RUD, FE or d2 is implausible."""
-    name, line_numbers = recording.name, recording.line_numbers
-    _check_envelope(name, line_numbers, recording.rud_rad, recording.rud_label,
-                    *RUD_ENVELOPE_DEG, "deg", to_display=np.rad2deg)
-    _check_envelope(name, line_numbers, recording.fe_rad, recording.fe_label,
-                    *FE_ENVELOPE_DEG, "deg", to_display=np.rad2deg)
-    if recording.d2_mm is not None:
-        _check_envelope(name, line_numbers, recording.d2_mm, recording.d2_label,
-                        *D2_ENVELOPE_MM, "mm", open_interval=True)
-
-
-def _check_envelope(name, line_numbers, values, label, low, high, unit, *, open_interval=False,
-                    to_display=lambda value: value):
-    displayed = to_display(values)
-    inside = ((displayed > low) & (displayed < high)) if open_interval else (
-        (displayed >= low) & (displayed <= high))
-    outside = np.flatnonzero(~inside)
-    if outside.size:
-        position = int(outside[0])
-        bracket = ("(", ")") if open_interval else ("[", "]")
-        raise _cell_error(
-            name, line_numbers[position], label,
-            f"{displayed[position]:.6g} {unit} is outside the plausible range "
-            f"{bracket[0]}{low:g}, {high:g}{bracket[1]} {unit} (wrong unit, sign or frame?)")
+# The most samples a study takes (about 10 GB through the engine and the outputs).
+MAX_SAMPLES = 10_000_000
 
 
-# ------------------------------------------------------------------------- the steps
+# ------------------------------------------------------------------ order and window
 
-def condition_recording(recording: RecordedSeries, *, sample_rate_hz, max_gap_s,
-                        neutral_calibration_s, lowpass_hz, report_note):
-    """(time_s, [rud_rad, fe_rad(, d2_mm)]) on the uniform grid at ``sample_rate_hz``.
-
-    ``sample_rate_hz`` and ``max_gap_s`` must already be checked positive (the loader
-    does so before reading); ``neutral_calibration_s`` and ``lowpass_hz`` may be None.
-    """
-    name = recording.name
-    _check_time_runs_forward(recording)
-    time_s, series, line_numbers = _merge_duplicate_timestamps(recording, report_note)
-    _check_gaps(name, time_s, line_numbers, recording.time_label, sample_rate_hz, max_gap_s,
-                report_note)
-    time_s, series = _resample_uniformly(name, time_s, series, sample_rate_hz, report_note)
-    if neutral_calibration_s is not None:
-        series = _subtract_neutral(name, time_s, series, neutral_calibration_s, report_note)
-    if lowpass_hz is not None:
-        series = _lowpass_filter(name, time_s, series, sample_rate_hz, lowpass_hz, report_note)
-    return time_s, series
-
-
-def _check_time_runs_forward(recording: RecordedSeries):
+def check_time_runs_forward(recording: RecordedSeries):
     time_s, line_numbers = recording.time_s, recording.line_numbers
     backwards = np.flatnonzero(np.diff(time_s) < 0)
     if backwards.size:
@@ -90,20 +63,208 @@ def _check_time_runs_forward(recording: RecordedSeries):
                           f"(relative to the first row)")
 
 
-def _merge_duplicate_timestamps(recording: RecordedSeries, report_note):
-    """(time_s, series, line numbers of the merged rows); needs at least 2 distinct times."""
+def _rows_of(recording: RecordedSeries, keep) -> RecordedSeries:
+    """The recording restricted to the rows where the boolean ``keep`` is true."""
+    positions = np.flatnonzero(keep)
+    line_numbers = recording.line_numbers
+    if isinstance(line_numbers, range) and positions.size and np.all(np.diff(positions) == 1):
+        kept_lines = line_numbers[int(positions[0]):int(positions[-1]) + 1]
+    else:
+        kept_lines = [line_numbers[i] for i in positions]
+    return dataclasses.replace(
+        recording, line_numbers=kept_lines, time_s=recording.time_s[positions],
+        rud_rad=recording.rud_rad[positions], fe_rad=recording.fe_rad[positions],
+        d2_mm=None if recording.d2_mm is None else recording.d2_mm[positions])
+
+
+def window_recording(recording: RecordedSeries, start_s, end_s, report_note) -> RecordedSeries:
+    """The rows with start_s <= time <= end_s (the recording's own time: seconds since
+    its first row); None leaves that end open."""
+    if start_s is None and end_s is None:
+        return recording
+    name, time_s = recording.name, recording.time_s
+    low = -np.inf if start_s is None else float(start_s)
+    high = np.inf if end_s is None else float(end_s)
+    if not low < high:
+        raise TrajectoryError(f"{name}: --start-s {low:g} s must be before --end-s {high:g} s")
+    keep = (time_s >= low) & (time_s <= high)
+    if int(keep.sum()) < 2:
+        raise TrajectoryError(
+            f"{name}: the window --start-s {start_s} .. --end-s {end_s} s holds "
+            f"{int(keep.sum())} row(s); the recording spans 0..{float(time_s[-1]):g} s "
+            "(its own time, seconds since its first row)")
+    windowed = _rows_of(recording, keep)
+    report_note(f"time window {float(windowed.time_s[0]):g}..{float(windowed.time_s[-1]):g} s "
+                f"of the recording's 0..{float(time_s[-1]):g} s kept (--start-s/--end-s): "
+                f"rows {windowed.line_numbers[0]}-{windowed.line_numbers[-1]}")
+    return windowed
+
+
+# ------------------------------------------------------------------------ calibration
+
+def neutral_offsets(recording: RecordedSeries, neutral_calibration_s):
+    """(rud_offset_rad, fe_offset_rad, rows): the mean posture over the first
+    ``neutral_calibration_s`` seconds of the (windowed) recording."""
+    name = recording.name
+    neutral_calibration_s = float(neutral_calibration_s)
+    if not (np.isfinite(neutral_calibration_s) and neutral_calibration_s > 0):
+        raise TrajectoryError(f"{name}: neutral_calibration_s must be positive, got "
+                              f"{neutral_calibration_s!r}")
+    time_s = recording.time_s - recording.time_s[0]
+    if neutral_calibration_s > time_s[-1]:
+        raise TrajectoryError(f"{name}: neutral_calibration_s = {neutral_calibration_s:g} s "
+                              f"exceeds the recording ({time_s[-1]:g} s)")
+    at_rest = time_s <= neutral_calibration_s
+    return (float(recording.rud_rad[at_rest].mean()), float(recording.fe_rad[at_rest].mean()),
+            int(at_rest.sum()))
+
+
+def subtract_offsets(recording: RecordedSeries, rud_offset_rad, fe_offset_rad):
+    return dataclasses.replace(recording, rud_rad=recording.rud_rad - rud_offset_rad,
+                               fe_rad=recording.fe_rad - fe_offset_rad)
+
+
+# ----------------------------------------------------------------------- range checks
+
+def check_plausible_ranges(recording: RecordedSeries, report_note=None):
+    """(recording with a handful of outliers clamped, clamped-row mask or None, counts).
+
+    Angles beyond +-180 deg, or more than CLAMP_FRACTION_LIMIT of an angle's rows outside
+    its envelope, are refused at the first such row naming the column and the likely
+    cause; fewer are clamped to the envelope, counted and reported. A d2 outside its
+    envelope is refused."""
+    name, line_numbers = recording.name, recording.line_numbers
+    clamped_rows = np.zeros(recording.time_s.size, dtype=bool)
+    counts = {}
+    changes = {}
+    for angle, values, label, (low, high) in (
+            ("rud", recording.rud_rad, recording.rud_label, RUD_ENVELOPE_DEG),
+            ("fe", recording.fe_rad, recording.fe_label, FE_ENVELOPE_DEG)):
+        degrees = np.rad2deg(values)
+        beyond = np.flatnonzero(~(np.abs(degrees) <= ANGLE_LIMIT_DEG))
+        if beyond.size:
+            position = int(beyond[0])
+            raise _cell_error(name, line_numbers[position], label,
+                              f"{degrees[position]:.6g} deg is outside the plausible range "
+                              f"[{low:g}, {high:g}] deg and beyond +-180 deg: no joint "
+                              "angle in this unit (degrees in a _rad column, or raw sensor "
+                              "units? map the column with the right unit or a scale, "
+                              "e.g. --columns fe_deg=0.01*Pitch)")
+        outside = ~((degrees >= low) & (degrees <= high))
+        count = int(outside.sum())
+        if count > CLAMP_FRACTION_LIMIT * degrees.size:
+            position = int(np.flatnonzero(outside)[0])
+            raise _cell_error(
+                name, line_numbers[position], label,
+                f"{degrees[position]:.6g} deg is outside the plausible range [{low:g}, "
+                f"{high:g}] deg, as are {count} of {degrees.size} rows "
+                f"({100.0 * count / degrees.size:.3g} %, more than "
+                f"{100 * CLAMP_FRACTION_LIMIT:g} % is no wrist): a sensor not zeroed "
+                "(--neutral-calibration-s or --neutral-from), a flipped sign or swapped "
+                "axis (--columns rud_deg=-Yaw), or the wrong unit or frame")
+        if count:
+            clamped_rows |= outside
+            counts[angle] = count
+            changes[f"{angle}_rad"] = np.clip(values, np.deg2rad(low), np.deg2rad(high))
+            first = int(np.flatnonzero(outside)[0])
+            if report_note is not None:
+                report_note(f"{count} of {degrees.size} rows of {label} outside the plausible "
+                            f"range [{low:g}, {high:g}] deg (first at row "
+                            f"{line_numbers[first]}: {degrees[first]:.6g} deg) clamped to it "
+                            "and marked (column angle_clamped)")
+    if recording.d2_mm is not None:
+        low, high = D2_ENVELOPE_MM
+        inside = (recording.d2_mm > low) & (recording.d2_mm < high)
+        outside = np.flatnonzero(~inside)
+        if outside.size:
+            position = int(outside[0])
+            raise _cell_error(
+                name, line_numbers[position], recording.d2_label,
+                f"{recording.d2_mm[position]:.6g} mm is outside the plausible range "
+                f"({low:g}, {high:g}) mm (wrong unit, sign or frame?)")
+    if changes:
+        recording = dataclasses.replace(recording, **changes)
+    return recording, (clamped_rows if counts else None), counts
+
+
+# ------------------------------------------------------------------------- the steps
+
+def condition_recording(recording: RecordedSeries, *, sample_rate_hz, max_gap_s,
+                        on_gap="split", min_segment_s=1.0, lowpass_hz=None,
+                        clamped_rows=None, report_note):
+    """(time_s, [rud_rad, fe_rad(, d2_mm)], segment_starts, clamped or None, facts) on
+    the uniform grid at ``sample_rate_hz``, segment by segment.
+
+    ``sample_rate_hz``, ``max_gap_s`` and ``min_segment_s`` must already be checked
+    (the loader does so before reading); ``lowpass_hz`` may be None. Time runs forward
+    (``check_time_runs_forward``)."""
+    name = recording.name
+    time_s, series, line_numbers, clamped = _merge_duplicate_timestamps(
+        recording, clamped_rows, report_note)
+    pieces, facts = _split_at_gaps(name, time_s, line_numbers, recording.time_label,
+                                   max_gap_s, on_gap, min_segment_s, report_note)
+    grids, outputs, marks, resampled = [], [], [], []
+    for start, stop in pieces:
+        piece_time = time_s[start:stop]
+        piece_series = [values[start:stop] for values in series]
+        _note_bridged_gaps(piece_time, line_numbers[start:stop], sample_rate_hz, report_note)
+        grid, piece_series, irregular = _resample_uniformly(name, piece_time, piece_series,
+                                                            sample_rate_hz)
+        if clamped is not None:
+            piece_clamped = clamped[start:stop].astype(float)
+            marks.append(piece_clamped > 0 if not irregular
+                         else np.interp(grid, piece_time, piece_clamped) > 0)
+        if lowpass_hz is not None:
+            piece_series = _lowpass_filter(name, grid, piece_series, sample_rate_hz, lowpass_hz,
+                                           segment=len(grids) if len(pieces) > 1 else None)
+        resampled.append((irregular, piece_time.size, piece_time, grid.size))
+        grids.append(grid)
+        outputs.append(piece_series)
+    total = sum(grid.size for grid in grids)
+    if total > MAX_SAMPLES:
+        # Refused before the engine: each sample costs about 1 kB through the study.
+        raise TrajectoryError(f"{name}: {facts['kept_s']:g} s at sample_rate_hz = "
+                              f"{sample_rate_hz:g} is {total:.3g} samples, above the limit of "
+                              f"{MAX_SAMPLES:.0e}; lower sample_rate_hz or study a shorter "
+                              "part of the recording (--start-s/--end-s)")
+    irregular = [entry for entry in resampled if entry[0]]
+    if irregular:
+        rows = sum(entry[1] for entry in irregular)
+        median_step_s = float(np.median(np.concatenate([np.diff(entry[2])
+                                                        for entry in irregular])))
+        report_note(f"resampled from {rows} irregular samples (median step "
+                    f"{median_step_s * 1e3:.6g} ms) to {sample_rate_hz:g} Hz by linear "
+                    f"interpolation ({sum(entry[3] for entry in irregular)} samples)")
+    if lowpass_hz is not None:
+        report_note(f"low-pass filtered: {LOWPASS_ORDER}th-order Butterworth at "
+                    f"{float(lowpass_hz):g} Hz, zero phase (scipy.signal.sosfiltfilt)"
+                    + (" segment by segment" if len(pieces) > 1 else ""))
+    segment_starts = tuple(int(k) for k in np.cumsum([0] + [g.size for g in grids[:-1]]))
+    joined = [np.concatenate([output[k] for output in outputs]) for k in range(len(series))]
+    clamped_grid = np.concatenate(marks) if clamped is not None else None
+    return np.concatenate(grids), joined, segment_starts, clamped_grid, facts
+
+
+def _merge_duplicate_timestamps(recording: RecordedSeries, clamped_rows, report_note):
+    """(time_s, series, line numbers of the merged rows, clamped mask or None); needs at
+    least 2 distinct times."""
     name = recording.name
     series = [recording.rud_rad, recording.fe_rad] + (
         [recording.d2_mm] if recording.d2_mm is not None else [])
+    if clamped_rows is not None:
+        series.append(clamped_rows.astype(float))
     time_s, series, duplicated_lines, line_numbers = _merge_duplicate_times(
         recording.time_s, series, recording.line_numbers)
+    clamped = None
+    if clamped_rows is not None:
+        clamped = series.pop() > 0  # a merged row is clamped when any of its rows was
     if duplicated_lines:
         report_note(f"{len(duplicated_lines)} duplicate timestamp(s) (first at row(s) "
                     f"{_list_rows(duplicated_lines)}) merged by averaging the rows sharing a time")
-    if time_s.size < 2 or time_s[-1] <= 0:
+    if time_s.size < 2 or time_s[-1] <= time_s[0]:
         raise TrajectoryError(f"{name}: needs at least 2 distinct times, got {time_s.size} "
-                              f"spanning {float(time_s[-1])!r} s")
-    return time_s, series, line_numbers
+                              f"spanning {float(time_s[-1] - time_s[0])!r} s")
+    return time_s, series, line_numbers, clamped
 
 
 def _merge_duplicate_times(time_s, series, line_numbers):
@@ -112,6 +273,8 @@ def _merge_duplicate_times(time_s, series, line_numbers):
     ``time_s`` must be non-decreasing, so rows sharing a time are consecutive.
     """
     starts = np.concatenate([[0], np.flatnonzero(np.diff(time_s) != 0) + 1])
+    if starts.size == time_s.size:  # no duplicates: nothing to average
+        return time_s, list(series), [], line_numbers
     counts = np.diff(np.append(starts, time_s.size))
     merged = []
     for values in series:
@@ -121,21 +284,72 @@ def _merge_duplicate_times(time_s, series, line_numbers):
         agree = np.minimum.reduceat(values, starts) == np.maximum.reduceat(values, starts)
         means[agree] = values[starts[agree]]
         merged.append(means)
-    duplicated_lines = [line_numbers[start] for start, count in zip(starts, counts) if count > 1]
+    duplicated_lines = [line_numbers[start] for start in starts[counts > 1]]
     merged_lines = [line_numbers[start] for start in starts]
     return time_s[starts], merged, duplicated_lines, merged_lines
 
 
-def _check_gaps(name, time_s, line_numbers, time_label, sample_rate_hz, max_gap_s, report_note):
-    period_s = 1.0 / sample_rate_hz
+def _split_at_gaps(name, time_s, line_numbers, time_label, max_gap_s, on_gap, min_segment_s,
+                   report_note):
+    """([(start, stop) rows of each kept segment], facts about the segments)."""
     steps_s = np.diff(time_s)
-    too_long = np.flatnonzero(steps_s > max_gap_s)
-    if too_long.size:
-        index = int(too_long[0])
+    long_gaps = np.flatnonzero(steps_s > max_gap_s)
+    recorded_s = float(time_s[-1] - time_s[0])
+    if long_gaps.size and on_gap == "refuse":
+        index = int(long_gaps[0])
         raise TrajectoryError(
             f"{name} rows {line_numbers[index]}-{line_numbers[index + 1]} column "
-            f"{time_label}: gap of {steps_s[index]:.6g} s exceeds max_gap_s = "
-            f"{max_gap_s:g} s")
+            f"{time_label}: gap of {steps_s[index]:.6g} s exceeds max_gap_s = {max_gap_s:g} s "
+            f"(--on-gap refuse; --max-gap-s sets the limit, --on-gap split studies the parts "
+            f"between gaps, --on-gap bridge interpolates across them)")
+    facts = {"policy": on_gap, "max_gap_s": float(max_gap_s), "min_segment_s": float(min_segment_s),
+             "recorded_s": recorded_s, "long_gaps": int(long_gaps.size), "dropped": []}
+    if not long_gaps.size or on_gap == "bridge":
+        if long_gaps.size:
+            listed = ", ".join(f"rows {line_numbers[i]}-{line_numbers[i + 1]} "
+                               f"({steps_s[i]:.6g} s)" for i in long_gaps[:5])
+            more = f" and {long_gaps.size - 5} more" if long_gaps.size > 5 else ""
+            report_note(f"{long_gaps.size} gap(s) longer than max_gap_s = {max_gap_s:g} s "
+                        f"bridged by linear interpolation (--on-gap bridge): {listed}{more}")
+        facts.update(count=1, kept_s=recorded_s, segments_s=[[float(time_s[0]),
+                                                               float(time_s[-1])]])
+        return [(0, time_s.size)], facts
+    bounds = [0] + [int(i) + 1 for i in long_gaps] + [time_s.size]
+    pieces = list(zip(bounds[:-1], bounds[1:]))
+    kept = []
+    for start, stop in pieces:
+        span_s = float(time_s[stop - 1] - time_s[start])
+        if span_s < min_segment_s or stop - start < 2:
+            facts["dropped"].append({"start_s": float(time_s[start]),
+                                     "end_s": float(time_s[stop - 1]),
+                                     "rows": [line_numbers[start], line_numbers[stop - 1]]})
+        else:
+            kept.append((start, stop))
+    if not kept:
+        raise TrajectoryError(
+            f"{name}: split at {long_gaps.size} gap(s) longer than max_gap_s = {max_gap_s:g} s, "
+            f"no part lasts min_segment_s = {min_segment_s:g} s (--max-gap-s, "
+            "--min-segment-s, or --on-gap bridge to interpolate across the gaps)")
+    kept_s = float(sum(time_s[stop - 1] - time_s[start] for start, stop in kept))
+    facts.update(count=len(kept), kept_s=kept_s,
+                 segments_s=[[float(time_s[start]), float(time_s[stop - 1])]
+                             for start, stop in kept])
+    dropped = facts["dropped"]
+    dropped_note = (f"; {len(dropped)} part(s) shorter than min_segment_s = {min_segment_s:g} s "
+                    f"dropped (first at rows {dropped[0]['rows'][0]}-{dropped[0]['rows'][1]})"
+                    if dropped else "")
+    report_note(f"split at {long_gaps.size} gap(s) longer than max_gap_s = {max_gap_s:g} s "
+                f"(first at rows {line_numbers[int(long_gaps[0])]}-"
+                f"{line_numbers[int(long_gaps[0]) + 1]}, {steps_s[int(long_gaps[0])]:.6g} s; "
+                f"--max-gap-s, --on-gap): {len(kept)} segment(s) kept, {kept_s:.6g} s of "
+                f"{recorded_s:.6g} s, each studied separately{dropped_note}")
+    return kept, facts
+
+
+def _note_bridged_gaps(time_s, line_numbers, sample_rate_hz, report_note):
+    """Report the steps longer than jitter (but within max_gap_s) that interpolation bridges."""
+    period_s = 1.0 / sample_rate_hz
+    steps_s = np.diff(time_s)
     # A gap is a step longer than 1.5 periods both of the output grid and of the file's own
     # cadence (its median step), so a regular 50 Hz file loaded at 100 Hz has no gaps.
     median_step_s = float(np.median(steps_s))
@@ -149,66 +363,41 @@ def _check_gaps(name, time_s, line_numbers, time_label, sample_rate_hz, max_gap_
                     f"by linear interpolation: {listed}{more}")
 
 
-# The most samples a study takes (about 10 GB through the engine and the outputs).
-MAX_SAMPLES = 10_000_000
-
-
-def _resample_uniformly(name, time_s, series, sample_rate_hz, report_note):
+def _resample_uniformly(name, time_s, series, sample_rate_hz):
+    """(grid, series on it, resampled?): the segment's own times when they are already
+    uniform at the rate, else the grid from its first time at ``sample_rate_hz``."""
     period_s = 1.0 / sample_rate_hz
     steps_s = np.diff(time_s)
     regular = bool(np.all(np.abs(steps_s - period_s) <= REGULAR_GRID_TOLERANCE_PERIODS * period_s))
     if regular:
-        return time_s, series
+        return time_s, series, False
     # Linear interpolation: it never overshoots the recorded samples (a spline or a
     # sinc would ring at every corner and invent wrist motion the subject never made);
     # its smoothing is at most the low-pass of a 2-sample average.
-    median_step_s = float(np.median(steps_s))
-    grid_samples = int(np.floor(time_s[-1] * sample_rate_hz + 1e-9)) + 1
+    span_s = float(time_s[-1] - time_s[0])
+    grid_samples = int(np.floor(span_s * sample_rate_hz + 1e-9)) + 1
     if grid_samples > MAX_SAMPLES:
         # Refused before allocating: each sample costs about 1 kB through the study.
-        raise TrajectoryError(f"{name}: {float(time_s[-1]):g} s at sample_rate_hz = "
+        raise TrajectoryError(f"{name}: {span_s:g} s at sample_rate_hz = "
                               f"{sample_rate_hz:g} is {grid_samples:.3g} samples, above the "
                               f"limit of {MAX_SAMPLES:.0e}; lower sample_rate_hz or study a "
-                              "shorter part of the recording")
-    grid_s = np.arange(grid_samples) / sample_rate_hz
+                              "shorter part of the recording (--start-s/--end-s)")
     if grid_samples < 2:
-        raise TrajectoryError(f"{name}: {float(time_s[-1])!r} s is shorter than one "
-                              f"sample period "
+        raise TrajectoryError(f"{name}: {span_s!r} s is shorter than one sample period "
                               f"at {sample_rate_hz:g} Hz")
-    series = [np.interp(grid_s, time_s, values) for values in series]
-    report_note(f"resampled from {time_s.size} irregular samples (median step "
-                f"{median_step_s * 1e3:.6g} ms) to {sample_rate_hz:g} Hz by linear "
-                f"interpolation ({grid_samples} samples)")
-    return grid_s, series
+    grid_s = time_s[0] + np.arange(grid_samples) / sample_rate_hz
+    return grid_s, [np.interp(grid_s, time_s, values) for values in series], True
 
 
-def _subtract_neutral(name, time_s, series, neutral_calibration_s, report_note):
-    neutral_calibration_s = float(neutral_calibration_s)
-    if not (np.isfinite(neutral_calibration_s) and neutral_calibration_s > 0):
-        raise TrajectoryError(f"{name}: neutral_calibration_s must be positive, got "
-                              f"{neutral_calibration_s!r}")
-    if neutral_calibration_s > time_s[-1]:
-        raise TrajectoryError(f"{name}: neutral_calibration_s = {neutral_calibration_s:g} s "
-                              f"exceeds the recording ({time_s[-1]:g} s)")
-    at_rest = time_s <= neutral_calibration_s
-    rud_offset_rad, fe_offset_rad = series[0][at_rest].mean(), series[1][at_rest].mean()
-    series = list(series)
-    series[0] = series[0] - rud_offset_rad
-    series[1] = series[1] - fe_offset_rad
-    report_note(f"neutral calibration: subtracted the mean over the first "
-                f"{neutral_calibration_s:g} s ({int(at_rest.sum())} samples): RUD "
-                f"{np.rad2deg(rud_offset_rad):.6g} deg, FE {np.rad2deg(fe_offset_rad):.6g} deg")
-    return series
-
-
-def _lowpass_filter(name, time_s, series, sample_rate_hz, lowpass_hz, report_note):
+def _lowpass_filter(name, time_s, series, sample_rate_hz, lowpass_hz, segment=None):
+    where = name if segment is None else f"{name} segment {segment}"
     lowpass_hz = float(lowpass_hz)
     nyquist_hz = sample_rate_hz / 2.0
     # Below one period per recording the filter cannot settle (its initial state is then
     # a singular solve): the cutoff would remove the motion itself anyway.
     lowest_hz = 1.0 / max(float(time_s[-1] - time_s[0]), 1e-12)
     if not (np.isfinite(lowpass_hz) and lowest_hz <= lowpass_hz < nyquist_hz):
-        raise TrajectoryError(f"{name}: lowpass_hz = {lowpass_hz!r} must be in "
+        raise TrajectoryError(f"{where}: lowpass_hz = {lowpass_hz!r} must be in "
                               f"[{lowest_hz:.3g}, {nyquist_hz:g}) Hz (one period per "
                               f"recording, up to the Nyquist frequency at "
                               f"{sample_rate_hz:g} Hz)")
@@ -219,10 +408,8 @@ def _lowpass_filter(name, time_s, series, sample_rate_hz, lowpass_hz, report_not
     taps = 2 * len(sections) + 1 - min((sections[:, 2] == 0).sum(), (sections[:, 5] == 0).sum())
     padding_samples = 3 * int(taps)
     if time_s.size <= padding_samples:
-        raise TrajectoryError(f"{name}: {time_s.size} samples are too few for the "
-                              f"low-pass filter (needs more than {padding_samples})")
+        raise TrajectoryError(f"{where}: {time_s.size} samples are too few for the "
+                              f"low-pass filter (needs more than {padding_samples}; "
+                              "--min-segment-s drops shorter segments)")
     # Forward-backward filtering: zero phase, so strap forces do not lag the motion.
-    series = [scipy.signal.sosfiltfilt(sections, values) for values in series]
-    report_note(f"low-pass filtered: {LOWPASS_ORDER}th-order Butterworth at {lowpass_hz:g} Hz, "
-                f"zero phase (scipy.signal.sosfiltfilt)")
-    return series
+    return [scipy.signal.sosfiltfilt(sections, values) for values in series]

@@ -1,15 +1,17 @@
 """The ``Trajectory`` value -- uniformly sampled wrist angles -- and its checks.
 
 A ``Trajectory`` holds RUD (beta3, ulnar positive) and FE (beta4, flexion positive)
-in radians on a uniform time grid starting at 0, plus the measured rotation-centre
-offset d2 in millimetres when the recording has one. ``TrajectoryError`` is the one
+in radians on a uniform time grid, plus the measured rotation-centre offset d2 in
+millimetres when the recording has one. A recording split at its long gaps is one
+Trajectory of several segments: each on its own uniform grid, in the recording's own
+time, the gaps between them left out. ``TrajectoryError`` is the one
 error type of the whole package; the envelopes here are the plausible ranges both a
 Trajectory built from arrays and a loaded recording must stay inside.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
@@ -53,10 +55,15 @@ def _read_only(values) -> np.ndarray:
 class Trajectory:
     """Uniformly sampled wrist angles: RUD (beta3, ulnar +) and FE (beta4, flexion +).
 
-    ``time_s`` starts at 0 and steps by 1 / ``sample_rate_hz``; ``d2_mm`` is the measured
-    rotation-centre offset (None when the recording has none); ``notes`` says what
-    loading did to the data. Arrays are read-only. Equality is identity; compare samples
-    with ``same_samples``.
+    ``time_s`` is the recording's own time (seconds since its first row; 0 at the first
+    sample of a trajectory built from arrays) and steps by 1 / ``sample_rate_hz``
+    within each segment; ``segment_starts`` holds the index of each segment's first
+    sample (one segment: ``(0,)``), and between segments time jumps over a gap. ``d2_mm``
+    is the measured rotation-centre offset (None when the recording has none);
+    ``clamped`` marks samples a range clamp touched (None: none was); ``notes`` says
+    what loading did to the data and ``facts`` records it for summary.json (segments,
+    calibration offsets, clamped counts). Arrays are read-only. Equality is identity;
+    compare samples with ``same_samples``.
     """
 
     time_s: np.ndarray
@@ -66,6 +73,9 @@ class Trajectory:
     source: str
     sample_rate_hz: float
     notes: tuple[str, ...] = ()
+    segment_starts: tuple[int, ...] = (0,)
+    clamped: np.ndarray | None = None
+    facts: dict = field(default_factory=dict)
 
     def __post_init__(self):
         fields = {"time_s": self.time_s, "rud_rad": self.rud_rad, "fe_rad": self.fe_rad}
@@ -91,18 +101,38 @@ class Trajectory:
         if self.time_s.size < 2:
             raise TrajectoryError(f"{self.source}: needs at least 2 samples, "
                                   f"got {self.time_s.size}")
-        if self.time_s[0] != 0.0:
-            raise TrajectoryError(f"{self.source}: time_s must start at 0, starts at "
-                                  f"{float(self.time_s[0])!r} s")
+        if not self.time_s[0] >= 0:
+            raise TrajectoryError(f"{self.source}: time_s must start at 0 or later, starts "
+                                  f"at {float(self.time_s[0])!r} s")
+        starts = tuple(int(start) for start in self.segment_starts)
+        bounds = starts + (self.time_s.size,)
+        if not starts or starts[0] != 0 or any(b - a < 2 for a, b in zip(bounds, bounds[1:])):
+            raise TrajectoryError(f"{self.source}: segment_starts {starts!r} must begin at 0 "
+                                  f"and give every segment at least 2 samples")
+        object.__setattr__(self, "segment_starts", starts)
+        if self.clamped is not None:
+            clamped = np.array(self.clamped, dtype=bool)
+            if clamped.shape != self.time_s.shape:
+                raise TrajectoryError(f"{self.source}: clamped has shape {clamped.shape}, "
+                                      f"time_s {self.time_s.shape}")
+            clamped.flags.writeable = False
+            object.__setattr__(self, "clamped", clamped)
         period_s = 1.0 / self.sample_rate_hz
         tolerance_s = REGULAR_GRID_TOLERANCE_PERIODS * period_s
-        off_grid = np.abs(np.diff(self.time_s) - period_s) > tolerance_s
+        steps_s = np.diff(self.time_s)
+        off_grid = np.abs(steps_s - period_s) > tolerance_s
+        # The step into a segment is a gap: longer than a period, never on the grid.
+        off_grid[[start - 1 for start in starts[1:]]] = False
+        gaps = steps_s[[start - 1 for start in starts[1:]]]
         if off_grid.any():
             first = int(np.flatnonzero(off_grid)[0])
             raise TrajectoryError(
                 f"{self.source} sample {first + 2} time_s: not uniformly sampled at "
                 f"{self.sample_rate_hz:g} Hz "
                 f"(step {float(self.time_s[first + 1] - self.time_s[first])!r} s)")
+        if gaps.size and not np.all(gaps > period_s + tolerance_s):
+            raise TrajectoryError(f"{self.source}: segments must be separated by more than "
+                                  f"one sample period")
 
     @classmethod
     def from_angles(cls, time_s, rud_rad, fe_rad, d2_mm=None, source="angles from code",
@@ -120,6 +150,9 @@ class Trajectory:
         if not duration_s > 0:
             raise TrajectoryError(f"{source}: duration must be positive, "
                                   f"got {float(duration_s)!r} s")
+        if time_s[0] != 0.0:
+            raise TrajectoryError(f"{source}: time_s must start at 0, starts at "
+                                  f"{float(time_s[0])!r} s")
         sample_rate_hz = (time_s.size - 1) / duration_s
         for name, values in (("rud_rad", rud_rad), ("fe_rad", fe_rad), ("d2_mm", d2_mm)):
             values = np.asarray(values, dtype=float) if values is not None else np.zeros(0)
@@ -161,20 +194,38 @@ class Trajectory:
         return int(self.time_s.size)
 
     @property
+    def segments(self) -> tuple[tuple[int, int], ...]:
+        """(start, stop) sample indices of each segment, in time order."""
+        bounds = self.segment_starts + (self.samples,)
+        return tuple(zip(bounds[:-1], bounds[1:]))
+
+    @property
+    def segment_index(self) -> np.ndarray:
+        """The segment (0, 1, ...) of every sample."""
+        index = np.zeros(self.samples, dtype=np.int64)
+        index[list(self.segment_starts[1:])] = 1
+        return np.cumsum(index)
+
+    @property
     def duration_s(self) -> float:
-        return float(self.time_s[-1])
+        """Seconds of recording kept: the segments' spans, the gaps between them left out."""
+        return float(sum(self.time_s[stop - 1] - self.time_s[start]
+                         for start, stop in self.segments))
 
     def rates(self):
         """(rud_rate_rad_s, fe_rate_rad_s, d2_rate_mm_s or None) by finite differences.
 
-        np.gradient on the uniform step: central differences inside, second-order
-        one-sided differences at the two ends (first order when there are only 2 samples).
+        np.gradient on the uniform step of each segment: central differences inside,
+        second-order one-sided differences at each segment's two ends (first order for a
+        segment of only 2 samples); never across a gap.
         """
         period_s = 1.0 / self.sample_rate_hz
-        edge_order = 2 if self.samples >= 3 else 1
 
         def derivative(values):
-            rate = np.gradient(values, period_s, edge_order=edge_order)
+            rate = np.concatenate([
+                np.gradient(values[start:stop], period_s,
+                            edge_order=2 if stop - start >= 3 else 1)
+                for start, stop in self.segments])
             rate.flags.writeable = False
             return rate
 
@@ -186,5 +237,6 @@ class Trajectory:
         def bits(values):
             return None if values is None else values.tobytes()
         return (self.sample_rate_hz == other.sample_rate_hz
+                and self.segment_starts == other.segment_starts
                 and all(bits(getattr(self, name)) == bits(getattr(other, name))
                         for name in ("time_s", "rud_rad", "fe_rad", "d2_mm")))
