@@ -1,15 +1,19 @@
-"""Reading a CSV recording of wrist angles: what the file says, checked cell by cell.
+"""Reading a recording of wrist angles (CSV, or an OpenSim .mot/.sto): what the file
+says, checked cell by cell.
 
 ``read_recording`` turns a file into a ``RecordedSeries``: one time (seconds since the
 first row, exact), RUD, FE and optional d2 per data row, with the file line of every
 row and the label of every column, so that the conditioning that follows
 (misalign.trajectory.conditioning) can still name the row and column of anything it
 rejects. Reading covers the CSV layout (comment lines, byte order mark, any line
-endings), the column mapping (``parse_column_mapping``), the time formats (seconds,
+endings; OpenSim's header, misalign.trajectory.opensim), the column mapping
+(``parse_column_mapping``, with a sign or scale per column), the time formats (seconds,
 ISO 8601 date-times, 24- and 12-hour clock times with midnight rollover), degree or
 radian angle columns, and fingertip poses turned into angles by the wrist model's
 inverse kinematics. Every complaint is a one-line TrajectoryError naming file, row
-and column.
+and column. A large plain CSV is read by the columnar reader (misalign.trajectory.
+columnar) first; anything it cannot take, it leaves to the careful reader here, which
+finds the row and column to name.
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from misalign import wrist
+from misalign.trajectory.opensim import (OPENSIM_SUFFIXES, opensim_default_mapping,
+                                         read_opensim_rows)
 from misalign.trajectory.samples import TrajectoryError
 from misalign.trajectory.units import _DECIMAL_CONTEXT, _radians_from_degrees_decimal
 
@@ -84,29 +90,58 @@ def _validated_mapping(columns) -> dict[str, str]:
     return mapping
 
 
+# A mapped column may carry a sign and a factor: "-Yaw", "0.5*Pitch", "-57.3*Roll".
+_EXPRESSION_PATTERN = re.compile(
+    r"(?P<sign>[+-])?\s*(?:(?P<factor>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*\*\s*)?"
+    r"(?P<header>\S.*)")
+
+
+def _mapped_header(text, positions):
+    """(file header, scale) of a mapping's right-hand side: the header itself, or
+    ``[-][factor*]header``."""
+    if text in positions:
+        return text, 1.0
+    match = _EXPRESSION_PATTERN.fullmatch(text)
+    if match and match.group("header").strip() in positions and (
+            match.group("sign") or match.group("factor")):
+        scale = float(match.group("factor") or 1.0)
+        if not (np.isfinite(scale) and scale != 0):
+            return None, None
+        return match.group("header").strip(), (-scale if match.group("sign") == "-" else scale)
+    return None, None
+
+
 def _resolve_columns(name, header_cells, mapping):
-    """{canonical name: (index in row, label for messages)} for the columns the file has."""
+    """{canonical name: (index in row, label for messages, scale)} for the columns the
+    file has."""
     positions: dict[str, list[int]] = {}
     for index, cell in enumerate(header_cells):
         positions.setdefault(cell, []).append(index)
-    resolved: dict[str, tuple[int, str]] = {}
-    missing_mapped = [header for header in mapping.values() if header not in positions]
+    resolved: dict[str, tuple[int, str, float]] = {}
+    sources = {canonical: _mapped_header(text, positions) for canonical, text in mapping.items()}
+    missing_mapped = [mapping[canonical] for canonical, (header, _) in sources.items()
+                      if header is None]
     if missing_mapped:
         raise TrajectoryError(f"{name}: mapped column(s) {', '.join(map(repr, missing_mapped))} "
-                              f"not in the header")
-    mapped_headers = set(mapping.values())
+                              f"not in the header (a mapping is header, -header or "
+                              f"factor*header)")
+    mapped_headers = {header for header, _ in sources.values()}
     for canonical in CANONICAL_COLUMNS:
         if canonical in mapping:
-            header = mapping[canonical]
-            label = f"{header} ({canonical})"
+            header, scale = sources[canonical]
+            label = f"{mapping[canonical]} ({canonical})"
         elif canonical in positions and canonical not in mapped_headers:
             header = label = canonical
+            scale = 1.0
         else:
             continue
         if len(positions[header]) > 1:
             raise TrajectoryError(f"{name} row 1 column {header}: header appears "
                                   f"{len(positions[header])} times")
-        resolved[canonical] = (positions[header][0], label)
+        if canonical == _TIME_COLUMN and scale != 1.0:
+            raise TrajectoryError(f"{name}: column mapping time_s={mapping[canonical]}: time "
+                                  "takes no sign or factor")
+        resolved[canonical] = (positions[header][0], label, scale)
     return resolved
 
 
@@ -192,6 +227,7 @@ class _Rows:
 
 
 def _read_rows(path: Path, name: str):
+    """(header cells, rows, OpenSim inDegrees: True/False/None, or "csv")."""
     try:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as error:
@@ -199,31 +235,41 @@ def _read_rows(path: Path, name: str):
     # Split on line endings only (str.splitlines also splits on form feeds and the like,
     # which would shift the row numbers in messages away from an editor's).
     lines = re.split(r"\r\n|\r|\n", text)
-    numbered_lines = [(number, line) for number, line in enumerate(lines, start=1)
-                      if line.strip() and not line.lstrip().startswith("#")]
-    if not numbered_lines:
-        raise TrajectoryError(f"{name}: no header line (the file is empty or all comments)")
-    try:
-        parsed = list(csv.reader(line for _, line in numbered_lines))
-    except csv.Error as error:
-        raise TrajectoryError(f"{name}: not a CSV file: {error}") from error
-    if len(parsed) != len(numbered_lines):  # a quoted cell spanning lines
-        raise TrajectoryError(f"{name}: quoted cells spanning several lines are not supported")
-    header_line, header = numbered_lines[0][0], [cell.strip() for cell in parsed[0]]
-    rows = _Rows(line_numbers=[number for number, _ in numbered_lines[1:]],
-                 cells=[[cell.strip() for cell in row] for row in parsed[1:]])
+    if path.suffix.lower() in OPENSIM_SUFFIXES:
+        numbered = [(number, line) for number, line in enumerate(lines, start=1) if line.strip()]
+        in_degrees, header_line, header, data = read_opensim_rows(numbered, name)
+        rows = _Rows(line_numbers=[number for number, _ in data],
+                     cells=[cells for _, cells in data])
+        kind = in_degrees
+    else:
+        numbered_lines = [(number, line) for number, line in enumerate(lines, start=1)
+                          if line.strip() and not line.lstrip().startswith("#")]
+        if not numbered_lines:
+            raise TrajectoryError(f"{name}: no header line (the file is empty or all comments)")
+        try:
+            parsed = list(csv.reader(line for _, line in numbered_lines))
+        except csv.Error as error:
+            raise TrajectoryError(f"{name}: not a CSV file: {error}") from error
+        if len(parsed) != len(numbered_lines):  # a quoted cell spanning lines
+            raise TrajectoryError(f"{name}: quoted cells spanning several lines are not "
+                                  "supported")
+        header_line, header = numbered_lines[0][0], [cell.strip() for cell in parsed[0]]
+        rows = _Rows(line_numbers=[number for number, _ in numbered_lines[1:]],
+                     cells=[[cell.strip() for cell in row] for row in parsed[1:]])
+        kind = "csv"
     for line_number, row in zip(rows.line_numbers, rows.cells):
         if len(row) != len(header):
             raise TrajectoryError(f"{name} row {line_number}: {len(row)} cells, the header "
                                   f"(row {header_line}) has {len(header)}")
-    return header, rows
+    return header, rows, kind
 
 
 def _cell_error(name, line_number, label, problem):
     return TrajectoryError(f"{name} row {line_number} column {label}: {problem}")
 
 
-def _numeric_column(name, rows: _Rows, index, label, *, degrees=False) -> np.ndarray:
+def _numeric_column(name, rows: _Rows, index, label, scale=1.0, *,
+                    degrees=False) -> np.ndarray:
     values = np.empty(len(rows.cells))
     for position, (line_number, row) in enumerate(zip(rows.line_numbers, rows.cells)):
         text = row[index]
@@ -237,7 +283,9 @@ def _numeric_column(name, rows: _Rows, index, label, *, degrees=False) -> np.nda
         if not finite:
             raise _cell_error(name, line_number, label, f"not finite {text!r}")
         values[position] = _radians_from_degrees_decimal(number) if degrees else number
-    return values
+    # A mapped sign or factor applies to the value in its unit (radians for degrees:
+    # the same product, and a sign flip stays exact).
+    return values if scale == 1.0 else values * scale
 
 
 def _relative_times(name, rows: _Rows, index, label, report_note) -> np.ndarray:
@@ -297,8 +345,8 @@ def _angles_from_poses(name, rows, resolved, a4_mm, sensor_origin_mm):
     a4_mm = float(a4_mm)
     if not (np.isfinite(a4_mm) and a4_mm > 0):
         raise TrajectoryError(f"{name}: a4_mm must be positive, got {a4_mm!r}")
-    pose = {column: _numeric_column(name, rows, *resolved[column]) for column in _POSE_COLUMNS}
-    poses = np.zeros((len(rows.cells), 4, 4))
+    pose = {column: rows.numbers(*resolved[column]) for column in _POSE_COLUMNS}
+    poses = np.zeros((rows.row_count, 4, 4))
     for axis, column in enumerate(("x_mm", "y_mm", "z_mm")):
         poses[:, axis, 3] = pose[column]
     for row in range(3):
@@ -354,9 +402,27 @@ class RecordedSeries:
     pose_note: str | None
 
 
+class CarefulColumns:
+    """Cell-by-cell access to a recording's columns (every complaint names row and
+    column); misalign.trajectory.columnar offers the same interface, fast."""
+
+    def __init__(self, name, rows: _Rows):
+        self.name, self.rows = name, rows
+        self.line_numbers = rows.line_numbers
+        self.row_count = len(rows.cells)
+
+    def times(self, index, label, report_note):
+        return _relative_times(self.name, self.rows, index, label, report_note)
+
+    def numbers(self, index, label, scale=1.0, *, degrees=False):
+        return _numeric_column(self.name, self.rows, index, label, scale, degrees=degrees)
+
+
 def read_recording(path: Path, name: str, *, columns, a4_mm, sensor_origin_mm,
                    report_note) -> RecordedSeries:
-    """Read and check every cell of the CSV at ``path`` (``name`` in messages).
+    """Read and check every cell of the recording at ``path`` (``name`` in messages):
+    a CSV, or an OpenSim .mot/.sto (``time``, ``flexion``, ``deviation`` taken as
+    time_s, fe and rud unless ``columns`` maps them).
 
     ``columns`` is a column mapping (text or dict, see ``parse_column_mapping``);
     ``a4_mm`` and ``sensor_origin_mm`` are needed for fingertip-pose files only;
@@ -364,10 +430,28 @@ def read_recording(path: Path, name: str, *, columns, a4_mm, sensor_origin_mm,
     passing midnight).
     """
     mapping = _validated_mapping(columns)
+    path = Path(path)
+    if path.suffix.lower() not in OPENSIM_SUFFIXES:
+        from misalign.trajectory.columnar import ColumnarUnavailable, columnar_columns
+        try:
+            found = columnar_columns(path, name)
+            if found is not None:
+                header, access = found
+                return _recorded_series(name, header, access, mapping, a4_mm,
+                                        sensor_origin_mm, report_note)
+        except ColumnarUnavailable:
+            pass  # the careful reader below finds and names whatever was unusual
+    header, rows, kind = _read_rows(path, name)
+    if kind != "csv":
+        mapping = opensim_default_mapping(name, header, kind, mapping)
+    return _recorded_series(name, header, CarefulColumns(name, rows), mapping, a4_mm,
+                            sensor_origin_mm, report_note)
 
-    header, rows = _read_rows(path, name)
+
+def _recorded_series(name, header, rows, mapping, a4_mm, sensor_origin_mm,
+                     report_note) -> RecordedSeries:
     resolved = _resolve_columns(name, header, mapping)
-    if not rows.cells:
+    if not rows.row_count:
         raise TrajectoryError(f"{name}: no data rows (needs at least 2 samples)")
     if _TIME_COLUMN not in resolved:
         raise TrajectoryError(f"{name}: missing required column time_s "
@@ -379,7 +463,7 @@ def read_recording(path: Path, name: str, *, columns, a4_mm, sensor_origin_mm,
             raise TrajectoryError(f"{name}: has both {resolved[angle + '_deg'][1]} and "
                                   f"{resolved[angle + '_rad'][1]}; give one unit per angle")
 
-    time_s = _relative_times(name, rows, *resolved[_TIME_COLUMN], report_note)
+    time_s = rows.times(*resolved[_TIME_COLUMN][:2], report_note)
     if pose_columns_present:
         missing = [column for column in _POSE_COLUMNS if column not in resolved]
         if missing:
@@ -402,14 +486,12 @@ def read_recording(path: Path, name: str, *, columns, a4_mm, sensor_origin_mm,
             raise TrajectoryError(f"{name}: missing required column(s) {'; '.join(missing)} "
                                   f"(header: {', '.join(header)})")
         rud_label, fe_label = resolved[found["rud"]][1], resolved[found["fe"]][1]
-        rud_rad = _numeric_column(name, rows, *resolved[found["rud"]],
-                                  degrees=found["rud"].endswith("deg"))
-        fe_rad = _numeric_column(name, rows, *resolved[found["fe"]],
-                                 degrees=found["fe"].endswith("deg"))
+        rud_rad = rows.numbers(*resolved[found["rud"]], degrees=found["rud"].endswith("deg"))
+        fe_rad = rows.numbers(*resolved[found["fe"]], degrees=found["fe"].endswith("deg"))
         d2_mm, d2_label = None, None
         if _D2_COLUMN in resolved:
             d2_label = resolved[_D2_COLUMN][1]
-            d2_mm = _numeric_column(name, rows, *resolved[_D2_COLUMN])
+            d2_mm = rows.numbers(*resolved[_D2_COLUMN])
 
     return RecordedSeries(
         name=name, line_numbers=rows.line_numbers, time_s=time_s,
