@@ -52,14 +52,18 @@ def add_study_arguments(parser):
     parser.add_argument("--design", default=None, metavar="NAME[,NAME...]|all|list",
                         help=design_help())
     parser.add_argument(
-        "--trajectory", default=None, metavar="CSV",
-        help="recorded wrist motion: time_s plus rud_deg/fe_deg (or _rad), optionally "
-             "d2_mm; or fingertip poses. Default: the shipped synthetic protocol trial "
-             "(10 FE cycles in 40 s, 10 deg extension to 30 deg flexion)")
+        "--trajectory", default=None, metavar="CSV|MOT",
+        help="recorded wrist motion: a CSV of time_s plus rud_deg/fe_deg (or _rad), "
+             "optionally d2_mm, or fingertip poses; or an OpenSim .mot/.sto (its flexion "
+             "and deviation coordinates: same signs as ours). Default: the shipped "
+             "synthetic protocol trial (10 FE cycles in 40 s, 10 deg extension to 30 deg "
+             "flexion)")
     parser.add_argument(
         "--columns", default=None, metavar="MAP",
-        help="map our column names to the file's, e.g. "
-             "time_s=Timestamp,fe_deg=Flexion,rud_deg=Deviation")
+        help="map our column names to the file's, each optionally with a sign or a factor "
+             "(IMUs differ in conventions), e.g. time_s=Timestamp,fe_deg=Flexion,"
+             "rud_deg=Deviation, or for an IMU's Euler angles "
+             "time_s=Time,fe_deg=Pitch,rud_deg=-Yaw (fe_deg=0.5*Pitch scales)")
     parser.add_argument(
         "--d2-model", default=None, metavar="NAME[,NAME...]|all|FIT.json",
         help="where the wrist's rotation centre sits as a function of RUD and FE: "
@@ -113,7 +117,9 @@ def add_study_arguments(parser):
         help="zero-phase low-pass cutoff applied to the recording, Hz (no lag)")
     parser.add_argument(
         "--neutral-calibration-s", type=float, default=None,
-        help="subtract the mean posture over the first this many seconds (subject at rest)")
+        help="subtract the mean posture over the first this many seconds (subject at rest); "
+             "the range check runs on the calibrated angles")
+    add_recording_arguments(parser)
     parser.add_argument(
         "--outside-domain", default=None, choices=("clamp", "refuse", "extrapolate"),
         help="samples whose angles leave the d2 model's domain of validity (the angles its "
@@ -123,6 +129,43 @@ def add_study_arguments(parser):
              "extrapolate: the law as it is. All three mark the samples; a d2 outside the "
              "plausible range 0-40 mm is refused in any case")
     return parser
+
+
+def add_recording_arguments(parser):
+    """Flags of the [recording] table: gaps, the time window, a static neutral trial."""
+    parser.add_argument(
+        "--neutral-from", default=None, metavar="FILE",
+        help="a separate static recording of the neutral posture (same columns): its mean "
+             "RUD and FE are subtracted, and the offsets reported")
+    parser.add_argument(
+        "--max-gap-s", type=float, default=None, metavar="S",
+        help="a step between samples longer than this is a gap (default 0.25 s); shorter "
+             "ones are bridged by interpolation")
+    parser.add_argument(
+        "--on-gap", default=None, choices=("split", "bridge", "refuse"),
+        help="at a gap: split (default) the recording there into segments studied "
+             "separately (each level restarts at each segment, metrics cover them all, "
+             "timeseries has a segment column), bridge it by linear interpolation, or "
+             "refuse the recording")
+    parser.add_argument(
+        "--min-segment-s", type=float, default=None, metavar="S",
+        help="split: drop segments shorter than this (default 1 s), with a note")
+    parser.add_argument(
+        "--start-s", type=float, default=None, metavar="S",
+        help="study the recording from this time (its own time, s since its first row)")
+    parser.add_argument(
+        "--end-s", type=float, default=None, metavar="S",
+        help="study the recording up to this time (its own time, s since its first row)")
+
+
+RECORDING_FLAGS = ("neutral_from", "max_gap_s", "on_gap", "min_segment_s", "start_s", "end_s")
+
+
+def recording_from_arguments(settings, arguments):
+    """settings.recording with the [recording] flags given on the command line."""
+    changes = {flag: getattr(arguments, flag) for flag in RECORDING_FLAGS
+               if getattr(arguments, flag, None) is not None}
+    return dataclasses.replace(settings.recording, **changes)
 
 
 def add_server_arguments(group):
@@ -162,6 +205,9 @@ def settings_from_arguments(arguments) -> StudySettings:
     if arguments.a4_mm is not None:
         top["anthropometry"] = dataclasses.replace(settings.anthropometry,
                                                    a4_mm=arguments.a4_mm)
+    top["recording"] = recording_from_arguments(settings, arguments)
+    if getattr(arguments, "format", None) is not None:
+        top["timeseries_format"] = arguments.format
     return validate(dataclasses.replace(settings, **top), where="command line")
 
 

@@ -26,6 +26,7 @@ from misalign.levels import case_level, evaluate, tuning_objective
 from misalign.metrics import study_metrics
 from misalign.motion import WristMotion, wrist_motion
 from misalign.readout import Loads, read_loads
+from misalign.segments import evaluate_by_segment, recording_columns, with_segment_rates
 from misalign.settings import SettingsError, StudySettings, validate
 from misalign.trajectory import (Trajectory, TrajectoryError, default_trajectory_path,
                                  load_trajectory, parse_column_mapping)
@@ -99,9 +100,14 @@ def selected_d2_models(selection: str):
 def load_study_trajectory(settings: StudySettings, report=None) -> Trajectory:
     path = settings.trajectory or default_trajectory_path()
     columns = parse_column_mapping(settings.columns) if settings.columns else None
+    recording = settings.recording
     try:
         return load_trajectory(path, columns=columns, sample_rate_hz=settings.sample_rate_hz,
                                neutral_calibration_s=settings.neutral_calibration_s,
+                               max_gap_s=recording.max_gap_s, on_gap=recording.on_gap,
+                               min_segment_s=recording.min_segment_s,
+                               start_s=recording.start_s, end_s=recording.end_s,
+                               neutral_from=recording.neutral_from,
                                lowpass_hz=settings.lowpass_hz,
                                a4_mm=settings.anthropometry.a4_mm,
                                sensor_origin_mm=settings.sensor_origin_mm, report=report)
@@ -137,6 +143,8 @@ def prepare_motion(settings: StudySettings, trajectory: Trajectory, d2_model_nam
                       "of the domain (marked in the outputs)")
         raise StudyError(f"{trajectory.source}: d2 model {name!r} is unusable on this "
                          f"trajectory{where}: {message}{advice}") from None
+    # A recording split at its gaps: rates within each segment (misalign.segments).
+    motion = with_segment_rates(motion, trajectory.segments)
     evaluation = motion.d2_evaluation
     if report is not None and evaluation is not None and evaluation.n_outside:
         first = evaluation.first_outside
@@ -163,13 +171,19 @@ def run_case(settings: StudySettings, design, trajectory: Trajectory, *, d2_mode
         case = prepare_case(design, settings, motion, d2_model=d2_model, centre_mm=centre_mm,
                             objective=tuning_objective(settings, motion, settings.level))
         level = case_level(case, settings.level, fallback=fallback)
-        plant_trajectory = evaluate(case, level, report=report)
+        if len(trajectory.segments) > 1:
+            plant_trajectory, loads = evaluate_by_segment(case, level, trajectory.segments,
+                                                          report=report)
+        else:
+            plant_trajectory = evaluate(case, level, report=report)
+            loads = None
     except LevelError as error:
         raise StudyError(str(error)) from None
     if report is not None:
         for note in case.preparation.notes:
             report(note)
-    loads = read_loads(case, plant_trajectory)
+    if loads is None:
+        loads = read_loads(case, plant_trajectory)
     metrics = study_metrics(motion, loads, settings, case.centre_mm)
     _refuse_non_finite(design, level, motion, loads, metrics)
     d2_facts = {}
@@ -308,8 +322,13 @@ def summary_of(run: StudyRun) -> dict:
         "d2_model_facts": run.d2_facts,
         "trajectory": run.trajectory.source,
         "trajectory_notes": list(run.trajectory.notes),
+        # Segments of a recording split at its gaps (count, kept_s, dropped), the time
+        # window, calibration offsets and clamped rows: what loading did, as numbers.
+        "segments": run.trajectory.facts.get("segments", {"count": 1}),
+        "recording": {key: value for key, value in run.trajectory.facts.items()
+                      if key != "segments"},
         "samples": run.motion.samples,
-        "duration_s": float(run.motion.time_s[-1] - run.motion.time_s[0]),
+        "duration_s": run.trajectory.duration_s,
         "exo_centre_mm": case.centre_mm,
         "design_facts": {**description, **_jsonable_scalars(case.preparation.facts)},
         "metrics": run.metrics,
@@ -327,9 +346,12 @@ def plot_title(run: StudyRun) -> str:
 
 def fill_case_directory(run: StudyRun, directory):
     from misalign.report import timeseries_columns, write_case_files
-    columns = timeseries_columns(run.motion, run.loads, run.settings, run.exo_centre_mm)
+    columns = recording_columns(
+        timeseries_columns(run.motion, run.loads, run.settings, run.exo_centre_mm),
+        run.trajectory)
     write_case_files(directory, columns=columns, summary=summary_of(run),
-                     plot_title=plot_title(run))
+                     plot_title=plot_title(run),
+                     timeseries_format=run.settings.timeseries_format)
 
 
 def write_study(run: StudyRun, out_dir) -> Path:

@@ -24,6 +24,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from misalign.recording_settings import RecordingSettings, validate_recording
+
 
 class SettingsError(ValueError):
     """A settings file or value is wrong; the message names the file and the field."""
@@ -201,12 +203,17 @@ class StudySettings:
     gravity_in_forearm_m_s2: tuple[float, float, float] | None = None
     # Dynamic level: None picks a step from the strap stability limit.
     time_step_s: float | None = None
+    # How timeseries is written: "csv" (timeseries.csv) or "parquet" (timeseries.parquet,
+    # columnar and typed, for long recordings).
+    timeseries_format: str = "csv"
     seed: int = 0
     anthropometry: Anthropometry = field(default_factory=Anthropometry)
     hand_strap: StrapSettings = field(default_factory=StrapSettings)
     forearm_strap: StrapSettings = field(default_factory=StrapSettings)
     exo: ExoSettings = field(default_factory=ExoSettings)
     comfort: ComfortSettings = field(default_factory=ComfortSettings)
+    # Gaps, time window, static neutral trial: the [recording] table.
+    recording: RecordingSettings = field(default_factory=RecordingSettings)
     # Design name -> its parameters (the [design.<name>] tables); designs not listed
     # use their defaults.
     design_parameters: dict = field(default_factory=dict)
@@ -252,6 +259,7 @@ MODES = ("robot-led", "human-led")
 MODE_DRIVE_MOUNT = {"robot-led": ("driven", "rigid"), "human-led": ("passive", "strapped")}
 MOUNTS = ("rigid", "strapped")
 LEVELS = ("kinematic", "quasi-static", "dynamic")
+TIMESERIES_FORMATS = ("csv", "parquet")
 # Sample rates a study resamples to (Hz): wrist motion has no content above ~20 Hz,
 # motion capture records at up to ~1 kHz.
 SAMPLE_RATE_RANGE_HZ = (1.0, 2000.0)
@@ -268,7 +276,8 @@ OUTSIDE_DOMAIN_POLICIES = ("clamp", "refuse", "extrapolate")
 _MOVED_TO_DESIGN = ("base_mass_kg", "gimbal_mass_kg", "hand_link_mass_kg")
 
 _NESTED = {"anthropometry": Anthropometry, "hand_strap": StrapSettings,
-           "forearm_strap": StrapSettings, "exo": ExoSettings, "comfort": ComfortSettings}
+           "forearm_strap": StrapSettings, "exo": ExoSettings, "comfort": ComfortSettings,
+           "recording": RecordingSettings}
 
 
 def _jsonable(value):
@@ -390,6 +399,10 @@ def validate(settings: StudySettings, where="settings"):
         raise SettingsError(f"{where}: field gravity_in_forearm_m_s2 must be 3 finite "
                             f"numbers, got {list(gravity)!r}")
     validate_comfort(settings.comfort, where)
+    validate_recording(settings.recording, where)
+    if settings.timeseries_format not in TIMESERIES_FORMATS:
+        raise SettingsError(f"{where}: field timeseries_format (--format) must be one of "
+                            f"{', '.join(TIMESERIES_FORMATS)}, got {settings.timeseries_format!r}")
     positive = [("anthropometry.a4_mm", settings.anthropometry.a4_mm),
                 ("anthropometry.hand_cuff_mm", settings.anthropometry.hand_cuff_mm),
                 ("sample_rate_hz", settings.sample_rate_hz)]
@@ -463,7 +476,8 @@ def validate_comfort(comfort: ComfortSettings, where="settings"):
 
 def load_settings(path) -> StudySettings:
     """Read a study TOML file (top-level fields plus [anthropometry], [hand_strap],
-    [forearm_strap], [exo] and [comfort] tables) into validated StudySettings."""
+    [forearm_strap], [exo], [comfort] and [recording] tables) into validated
+    StudySettings."""
     path = Path(path)
     try:
         with path.open("rb") as stream:

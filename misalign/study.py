@@ -39,6 +39,10 @@ def build_argument_parser():
         "--out", default=None, metavar="DIR",
         help="output directory (default results/DESIGN-MODE-LEVEL, or "
              "results/comparison-MODE-LEVEL for several designs)")
+    parser.add_argument(
+        "--format", default=None, choices=("csv", "parquet"),
+        help="the time series as timeseries.csv (default) or timeseries.parquet "
+             "(columnar and typed: smaller and faster for long recordings)")
     group = parser.add_argument_group("viewer")
     group.add_argument("--view", action="store_true",
                        help="after the study, serve the 3D viewer (see python -m "
@@ -98,7 +102,8 @@ def _main(parser, arguments):
     if len(runs) == 1:
         write_study(runs[0], out_dir)
         print(format_metrics(runs[0]))
-        print(f"wrote {out_dir / 'timeseries.csv'}, summary.json, strap_loads.png")
+        print(f"wrote {out_dir / ('timeseries.' + settings.timeseries_format)}, summary.json, "
+              "motion.mot, strap_loads.png")
     else:
         from misalign.comparison import format_table, write_comparison
         write_comparison(runs, out_dir)

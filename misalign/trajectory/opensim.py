@@ -19,7 +19,7 @@ from pathlib import Path
 from misalign.trajectory.samples import TrajectoryError
 
 __all__ = ["OPENSIM_SUFFIXES", "OPENSIM_COORDINATES", "read_opensim_rows",
-           "opensim_default_mapping", "write_mot"]
+           "opensim_default_mapping", "mot_header", "write_mot"]
 
 OPENSIM_SUFFIXES = (".mot", ".sto")
 # This project's angle -> the OpenSim wrist coordinate with the same sign convention.
@@ -82,6 +82,13 @@ def opensim_default_mapping(name, header, in_degrees, mapping):
     return mapping
 
 
+def mot_header(title, *, rows, labels, in_degrees=True) -> str:
+    """The header OpenSim's GUI reads, up to and including the tab-separated labels."""
+    title = " ".join(str(title).split()) or "misalign"
+    return (f"{title}\nversion=1\nnRows={rows}\nnColumns={len(labels)}\n"
+            f"inDegrees={'yes' if in_degrees else 'no'}\nendheader\n" + "\t".join(labels) + "\n")
+
+
 def write_mot(path, columns, *, title, in_degrees=True):
     """Write an OpenSim motion file: ``columns`` maps label -> cell texts (``time``
     first), tab separated, after the header OpenSim's GUI reads. Atomic."""
@@ -89,9 +96,7 @@ def write_mot(path, columns, *, title, in_degrees=True):
     labels = list(columns)
     rows = len(columns[labels[0]])
     buffer = io.StringIO()
-    buffer.write(f"{title}\nversion=1\nnRows={rows}\nnColumns={len(labels)}\n"
-                 f"inDegrees={'yes' if in_degrees else 'no'}\nendheader\n")
-    buffer.write("\t".join(labels) + "\n")
+    buffer.write(mot_header(title, rows=rows, labels=labels, in_degrees=in_degrees))
     for cells in zip(*(columns[label] for label in labels)):
         buffer.write("\t".join(cells) + "\n")
     atomic_write_text(Path(path), buffer.getvalue())
