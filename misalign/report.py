@@ -62,8 +62,19 @@ def timeseries_columns(motion, loads, settings, exo_centre_mm):
 
 
 def _arrow_table(columns):
+    """A pyarrow table of the (N,) columns: int64 where the column is integer, float64
+    otherwise. Built from the arrays' buffers, since pyarrow.table() on numpy arrays
+    imports pandas (~0.2 s a run)."""
     import pyarrow
-    return pyarrow.table({name: np.ascontiguousarray(values) for name, values in columns.items()})
+    arrays = []
+    for values in columns.values():
+        values = np.asarray(values)
+        integer = np.issubdtype(values.dtype, np.integer) or values.dtype == bool
+        values = np.ascontiguousarray(values, dtype=np.int64 if integer else np.float64)
+        arrays.append(pyarrow.Array.from_buffers(
+            pyarrow.int64() if integer else pyarrow.float64(), len(values),
+            [None, pyarrow.py_buffer(values)]))
+    return pyarrow.Table.from_arrays(arrays, names=list(columns))
 
 
 def write_csv(path, columns):
