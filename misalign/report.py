@@ -178,8 +178,10 @@ def _plot(path, columns, title):
     bottom.legend(loc="upper right", fontsize="small")
     top.set_title(title)
     figure.subplots_adjust(left=0.08, right=0.98, top=0.96, bottom=0.06, hspace=0.08)
-    # No software/date metadata keeps the PNG byte-identical across runs.
-    figure.savefig(path, dpi=110, metadata={"Software": None})
+    # No software/date metadata keeps the PNG byte-identical across runs; the lightest
+    # zlib level encodes ~4x faster than the default for a slightly larger file.
+    figure.savefig(path, dpi=110, metadata={"Software": None},
+                   pil_kwargs={"compress_level": 1})
 
 
 def write_json(path, value):

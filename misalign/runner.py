@@ -171,7 +171,9 @@ def run_case(settings: StudySettings, design, trajectory: Trajectory, *, d2_mode
         case = prepare_case(design, settings, motion, d2_model=d2_model, centre_mm=centre_mm,
                             objective=tuning_objective(settings, motion, settings.level))
         level = case_level(case, settings.level, fallback=fallback)
-        if len(trajectory.segments) > 1:
+        # Segment by segment when split, or when time does not start at 0 (a window: the
+        # dynamic level simulates from t = 0 on the motion's own time base).
+        if len(trajectory.segments) > 1 or trajectory.time_s[0] != 0.0:
             plant_trajectory, loads = evaluate_by_segment(case, level, trajectory.segments,
                                                           report=report)
         else:

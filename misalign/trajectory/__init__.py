@@ -3,12 +3,15 @@
 A ``Trajectory`` holds uniformly sampled radio-ulnar deviation (RUD, beta3, ulnar
 positive) and flexion-extension (FE, beta4, flexion positive) in radians, plus the
 measured rotation-centre offset d2 in millimetres when the recording has one.
-``load_trajectory`` reads a CSV recording (angle columns, or middle-fingertip poses that
-go through the wrist model's inverse kinematics), checks every cell, merges duplicate
-timestamps, bridges short gaps, resamples onto a uniform grid and optionally calibrates
-and low-pass filters it; every change it makes is recorded in ``Trajectory.notes`` and
-announced through ``report``. ``write_trajectory_csv`` writes the canonical CSV form so
-that writing and loading again gives back the same numbers bit for bit.
+``load_trajectory`` reads a recording -- a CSV (angle columns, or middle-fingertip poses
+that go through the wrist model's inverse kinematics) or an OpenSim .mot/.sto -- checks
+every cell, keeps a time window, calibrates the neutral posture, checks (and for a few
+outliers clamps) the ranges, merges duplicate timestamps, bridges short gaps and splits
+the recording at long ones into segments, resamples each onto a uniform grid and
+optionally low-pass filters it; every change it makes is recorded in
+``Trajectory.notes`` (and ``Trajectory.facts``) and announced through ``report``.
+``write_trajectory_csv`` and ``write_trajectory_mot`` write forms that load back to the
+same numbers bit for bit.
 
 The shipped ``studies/protocol_trial.csv`` is SYNTHETIC: misalign.protocol's imitation
 of Yu & Xu's recording protocol, not a measurement. Regenerate it with::
@@ -20,10 +23,13 @@ of Yu & Xu's recording protocol, not a measurement. Regenerate it with::
 #
 #     units.py         degree <-> radian conversion that round-trips bit for bit
 #     samples.py       Trajectory, TrajectoryError, the plausible-range envelopes
+#     opensim.py       OpenSim .mot/.sto: header, rows, coordinate names, writing
+#     columnar.py      the fast path: a plain CSV read by pyarrow, the same numbers
 #     reading.py       CSV rows and cells, column mapping, time formats, poses -> angles
-#     conditioning.py  range checks, duplicates, gaps, resampling, calibration, low-pass
+#     conditioning.py  window, calibration, range checks, duplicates, gaps and segments,
+#                      resampling, low-pass
 #     loading.py       load_trajectory: reading, then conditioning, in order
-#     writing.py       write_trajectory_csv (atomic, through misalign.files)
+#     writing.py       write_trajectory_csv, write_trajectory_mot (atomic)
 #     default.py       the shipped synthetic protocol trial and --write-default
 #     __main__.py      python -m misalign.trajectory
 #
@@ -36,9 +42,11 @@ from misalign.trajectory.samples import (D2_ENVELOPE_MM, ENVELOPE_WIDENING_DEG, 
                                          Trajectory, TrajectoryError)
 from misalign.trajectory.reading import (CANONICAL_COLUMNS, ROTATION_ORTHONORMALITY_TOLERANCE,
                                          parse_column_mapping)
-from misalign.trajectory.conditioning import BRIDGED_GAP_PERIODS, LOWPASS_ORDER
-from misalign.trajectory.loading import DEFAULT_MAX_GAP_S, DEFAULT_SAMPLE_RATE_HZ, load_trajectory
-from misalign.trajectory.writing import write_trajectory_csv
+from misalign.trajectory.conditioning import (BRIDGED_GAP_PERIODS, CLAMP_FRACTION_LIMIT,
+                                              GAP_POLICIES, LOWPASS_ORDER)
+from misalign.trajectory.loading import (DEFAULT_MAX_GAP_S, DEFAULT_MIN_SEGMENT_S,
+                                        DEFAULT_ON_GAP, DEFAULT_SAMPLE_RATE_HZ, load_trajectory)
+from misalign.trajectory.writing import write_trajectory_csv, write_trajectory_mot
 from misalign.trajectory.default import (DEFAULT_TRAJECTORY_COMMENTS,
                                          DEFAULT_TRAJECTORY_FILE_NAME, default_trajectory_path,
                                          main, protocol_default_trajectory,
@@ -50,11 +58,16 @@ __all__ = [
     "load_trajectory",
     "parse_column_mapping",
     "write_trajectory_csv",
+    "write_trajectory_mot",
     "protocol_default_trajectory",
     "default_trajectory_path",
     "write_default_trajectory",
     "DEFAULT_SAMPLE_RATE_HZ",
     "DEFAULT_MAX_GAP_S",
+    "DEFAULT_MIN_SEGMENT_S",
+    "DEFAULT_ON_GAP",
+    "GAP_POLICIES",
+    "CLAMP_FRACTION_LIMIT",
     "RUD_ENVELOPE_DEG",
     "FE_ENVELOPE_DEG",
     "D2_ENVELOPE_MM",

@@ -156,11 +156,12 @@ class ColumnarColumns:
         import pyarrow
         import pyarrow.compute as compute
         text, unsigned, digits = cells
-        significant = compute.utf8_ltrim(digits, "0")
-        if compute.max(compute.utf8_length(significant)).as_py() > _MAX_DIGITS:
+        significant = compute.utf8_length(compute.utf8_ltrim(digits, "0"))
+        if compute.max(significant).as_py() > _MAX_DIGITS:
             raise ColumnarUnavailable("too many digits")
-        significant = compute.if_else(compute.equal(significant, ""), "0", significant)
-        mantissa = _numpy(compute.cast(significant, pyarrow.int64()))
+        # Leading zeros parse as they are. (No Python scalars in these kernels: pyarrow
+        # converting one imports pandas, ~0.2 s a run.)
+        mantissa = _numpy(compute.cast(digits, pyarrow.int64()))
         point = _numpy(compute.find_substring(unsigned, "."))
         length = _numpy(compute.utf8_length(unsigned))
         exponent = np.where(point >= 0, point + 1 - length, 0).astype(np.int64)

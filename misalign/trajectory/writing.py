@@ -1,5 +1,5 @@
-"""Writing a ``Trajectory`` as the canonical CSV that ``load_trajectory`` reads back
-bit for bit.
+"""Writing a ``Trajectory`` as the canonical CSV, or as an OpenSim motion file, that
+``load_trajectory`` reads back bit for bit.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from misalign.files import atomic_write_text
 from misalign.trajectory.samples import Trajectory
 from misalign.trajectory.units import _degrees_text
 
-__all__ = ["write_trajectory_csv"]
+__all__ = ["write_trajectory_csv", "write_trajectory_mot"]
 
 
 def write_trajectory_csv(path, trajectory: Trajectory, *, comments: Iterable[str] = ()):
@@ -39,3 +39,18 @@ def write_trajectory_csv(path, trajectory: Trajectory, *, comments: Iterable[str
     # Atomic (misalign.files): a reader never sees a half-written trajectory, and a
     # crash leaves the old file intact.
     atomic_write_text(path, buffer.getvalue())
+
+
+def write_trajectory_mot(path, trajectory: Trajectory, *, title=None):
+    """Write an OpenSim motion file (``time``, ``flexion``, ``deviation`` in degrees, plus
+    ``d2_mm``), atomically: OpenSim's wrist coordinates have this project's signs
+    (misalign.trajectory.opensim), and the texts are those of ``write_trajectory_csv``, so
+    load_trajectory(path, sample_rate_hz=trajectory.sample_rate_hz) gives back the same
+    samples bit for bit."""
+    from misalign.trajectory.opensim import write_mot
+    columns = {"time": [repr(float(t)) for t in trajectory.time_s],
+               "flexion": [_degrees_text(float(v)) for v in trajectory.fe_rad],
+               "deviation": [_degrees_text(float(v)) for v in trajectory.rud_rad]}
+    if trajectory.d2_mm is not None:
+        columns["d2_mm"] = [repr(float(v)) for v in trajectory.d2_mm]
+    write_mot(path, columns, title=title or trajectory.source, in_degrees=True)
