@@ -100,7 +100,8 @@ def write_parquet(path, columns):
 def write_motion_mot(path, columns, title):
     """An OpenSim motion file of the wrist's and the exo's angles (degrees): ``time``,
     the wrist's ``flexion`` and ``deviation`` (OpenSim's wrist coordinates, the same signs
-    as fe and rud) and every exo joint angle column ``exo_*_deg`` (not their errors), so
+    as fe and rud) and every exo joint angle column ``exo_*_deg`` (not their errors nor
+    a strapped base's rotation), so
     a study opens in OpenSim's GUI beside the model. Values as the shortest round-trip
     text of the doubles."""
     import pyarrow.csv
@@ -109,7 +110,7 @@ def write_motion_mot(path, columns, title):
                 "deviation": columns["rud_deg"]}
     selected.update({name: values for name, values in columns.items()
                      if name.startswith("exo_") and name.endswith("_deg")
-                     and not name.endswith("_error_deg")})
+                     and not name.endswith("_error_deg") and not name.startswith("exo_base_")})
     with open(path, "wb") as stream:
         stream.write(mot_header(title, rows=len(columns["time_s"]), labels=list(selected),
                                 in_degrees=True).encode())

@@ -24,7 +24,7 @@ ALL_DESIGNS = ("fixed_axis", "fixed_axis_tuned", "passive_slider", "floating_cuf
 # Designs with passive degrees of freedom robot-led: they cannot run at the kinematic level.
 PASSIVE_DESIGNS = ("passive_slider", "floating_cuff")
 DEFAULT_D2 = "published-extension-positive"
-CASE_FILES = ("timeseries.csv", "summary.json", "strap_loads.png")
+CASE_FILES = ("timeseries.csv", "summary.json", "motion.mot", "strap_loads.png")
 FALLBACK_NOTE = "at the quasi-static level instead"
 
 

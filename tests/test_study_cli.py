@@ -23,7 +23,7 @@ from conftest import run_study_command as run_captured
 
 REPO = Path(__file__).resolve().parents[1]
 PROG = "python -m misalign.study"
-CASE_FILES = ("timeseries.csv", "summary.json", "strap_loads.png")
+CASE_FILES = ("timeseries.csv", "summary.json", "motion.mot", "strap_loads.png")
 
 
 def invoke(argv):
