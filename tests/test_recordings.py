@@ -503,3 +503,48 @@ def test_plot_decimation_keeps_every_extreme_in_time_order(values, buckets):
     assert np.all(np.diff(kept_t) >= 0)
     assert kept_v.max() == values.max() and kept_v.min() == values.min()
     np.testing.assert_array_equal(kept_v, values[np.round(kept_t * 100).astype(int)])
+
+
+def imu_recording(path: Path, seed=0):
+    """Like the recording of issue 10: an IMU's wrist Euler angles in degrees, 12-hour
+    clock stamps, ~11 Hz with jitter, duplicate stamps, a few gaps of ~2 s, the yaw
+    (radial-positive, so -Yaw is RUD) resting 25 deg off."""
+    rng = np.random.default_rng(seed)
+    times, t = [], 11 * 3600 + 36 * 60 + 41.045  # 11:36:41.045 AM
+    while t < 11 * 3600 + 36 * 60 + 41.045 + 120.0:
+        times.append(t)
+        step = 0.09 + rng.uniform(-0.02, 0.02)
+        if rng.uniform() < 0.015:
+            step = 0.0  # a duplicate stamp
+        if rng.uniform() < 0.01:
+            step = 1.914  # a dropped stretch
+        t += step
+    rows = []
+    for t in times:
+        hours, rest = divmod(t, 3600)
+        minutes, seconds = divmod(rest, 60)
+        stamp = (f"{int(hours) % 12 or 12}:{int(minutes):02d}:{seconds:06.3f} "
+                 f"{'AM' if hours < 12 else 'PM'}")
+        local = t - times[0]
+        fe = 25.0 * np.sin(2 * np.pi * local / 4.0) if local > 3.0 else 0.0
+        rud = 3.0 * np.sin(2 * np.pi * local / 9.0) if local > 3.0 else 0.0
+        rows.append((stamp, f"{rng.normal(0, 0.2):.3f}", f"{fe + 4.0:.3f}",
+                     f"{-(rud - 25.0):.3f}"))
+    return write_rows(path, ["Time", "Roll", "Pitch", "Yaw"], rows)
+
+
+def test_an_imu_recording_runs_with_flags(tmp_path):
+    path = imu_recording(tmp_path / "imu.csv")
+    out = tmp_path / "out"
+    status, _, stderr = run_study_command(
+        ["--design", "fixed_axis", "--trajectory", path, "--columns",
+         "time_s=Time,fe_deg=Pitch,rud_deg=-Yaw", "--neutral-calibration-s", "2",
+         "--out", out])
+    assert status == 0, stderr
+    assert "duplicate timestamp(s)" in stderr and "segment(s) kept" in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["segments"]["count"] > 1
+    # The resting posture removed: 25 deg of yaw (as -Yaw, RUD -25) and 4 deg of pitch.
+    offsets = summary["recording"]["neutral_offsets_deg"]
+    assert offsets["rud"] == pytest.approx(-25.0, abs=0.01)
+    assert offsets["fe"] == pytest.approx(4.0, abs=0.01)

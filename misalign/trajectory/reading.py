@@ -455,7 +455,8 @@ def _recorded_series(name, header, rows, mapping, a4_mm, sensor_origin_mm,
         raise TrajectoryError(f"{name}: no data rows (needs at least 2 samples)")
     if _TIME_COLUMN not in resolved:
         raise TrajectoryError(f"{name}: missing required column time_s "
-                              f"(header: {', '.join(header)})")
+                              f"(header: {', '.join(header)}; map the file's with --columns, "
+                              f"e.g. time_s=Time,fe_deg=Pitch,rud_deg=-Yaw)")
     pose_columns_present = [column for column in _POSE_COLUMNS if column in resolved]
     angle_columns_present = [column for column in _ANGLE_COLUMNS if column in resolved]
     for angle in ("rud", "fe"):
@@ -484,7 +485,8 @@ def _recorded_series(name, header, rows, mapping, a4_mm, sensor_origin_mm,
                    for angle, column in found.items() if column is None]
         if missing:
             raise TrajectoryError(f"{name}: missing required column(s) {'; '.join(missing)} "
-                                  f"(header: {', '.join(header)})")
+                                  f"(header: {', '.join(header)}; map the file's with "
+                                  f"--columns, e.g. fe_deg=Pitch,rud_deg=-Yaw)")
         rud_label, fe_label = resolved[found["rud"]][1], resolved[found["fe"]][1]
         rud_rad = rows.numbers(*resolved[found["rud"]], degrees=found["rud"].endswith("deg"))
         fe_rad = rows.numbers(*resolved[found["fe"]], degrees=found["fe"].endswith("deg"))
