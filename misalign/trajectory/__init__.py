@@ -25,7 +25,8 @@ of Yu & Xu's recording protocol, not a measurement. Regenerate it with::
 #     samples.py       Trajectory, TrajectoryError, the plausible-range envelopes
 #     opensim.py       OpenSim .mot/.sto: header, rows, coordinate names, writing
 #     columnar.py      the fast path: a plain CSV read by pyarrow, the same numbers
-#     reading.py       CSV rows and cells, column mapping, time formats, poses -> angles
+#     times.py         time formats: seconds, ISO 8601, 24- and 12-hour clock
+#     reading.py       CSV rows and cells, column mapping, relative times, poses -> angles
 #     conditioning.py  window, calibration, range checks, duplicates, gaps and segments,
 #                      resampling, low-pass
 #     loading.py       load_trajectory: reading, then conditioning, in order
