@@ -43,7 +43,8 @@ class RecordingSettings:
 
 
 def validate_recording(recording: RecordingSettings, where="settings"):
-    """Physical sanity of the [recording] values; raises ValueError naming the field."""
+    """Physical sanity of the [recording] values; raises SettingsError naming the field
+    and its flag."""
     from misalign.settings import SettingsError
     if recording.on_gap not in GAP_POLICIES:
         raise SettingsError(f"{where}: field recording.on_gap (--on-gap) must be one of "

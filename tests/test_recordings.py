@@ -72,6 +72,7 @@ def test_gaps_in_the_middle_split_into_segments_that_keep_every_row(tmp_path):
     # A regular file at the rate passes through: every row is a sample, bit for bit.
     np.testing.assert_array_equal(trajectory.time_s, [float(row[0]) for row in rows])
     np.testing.assert_array_equal(np.bincount(trajectory.segment_index), [301, 251, 201])
+    # Sums of differences of decimal times: rounding only.
     assert trajectory.duration_s == pytest.approx(3.0 + 2.5 + 2.0, abs=1e-12)
     facts = trajectory.facts["segments"]
     assert (facts["count"], facts["long_gaps"], facts["dropped"]) == (3, 2, [])
@@ -224,8 +225,11 @@ def test_the_range_check_runs_after_the_neutral_calibration(tmp_path):
     notes = []
     calibrated = load_trajectory(path, columns=columns, neutral_calibration_s=1.0,
                                  report=notes.append)
-    # The resting yaw (-25 deg) removed, the motion reaches -12 deg: well inside.
+    # The resting yaw (-25 deg) removed, the motion reaches -12 deg: well inside. Its peak
+    # (t = 5 s) is a sample and the file's values carry 6 decimals, so 1e-3 deg is slack
+    # for rounding only; a wrong offset would be off by degrees.
     assert calibrated.rud_deg.min() == pytest.approx(-12.0, abs=1e-3)
+    # The first second rests at exactly -25 deg: its mean is -25 up to rounding.
     assert calibrated.facts["neutral_offsets_deg"]["rud"] == pytest.approx(-25.0, abs=1e-9)
     one_line(next(n for n in notes if "neutral" in n), "first 1 s", "RUD -25 deg")
 
@@ -239,6 +243,7 @@ def test_neutral_from_a_static_file_subtracts_its_mean_and_reports_it(tmp_path):
                                  neutral_from=static, report=notes.append)
     one_line(next(n for n in notes if "neutral" in n), "neutral.csv (50 rows, --neutral-from)",
              "RUD -25.5 deg", "FE 2 deg")
+    # -25 - (-25.5) and 0 - 2 deg, through radians and back: rounding only (1e-12 deg).
     assert trajectory.rud_deg[0] == pytest.approx(0.5, abs=1e-12)
     assert trajectory.fe_deg[0] == pytest.approx(-2.0, abs=1e-12)
 
@@ -251,6 +256,7 @@ def test_a_handful_of_outliers_is_clamped_marked_and_counted(tmp_path):
     trajectory = load_trajectory(write_rows(tmp_path / "spike.csv",
                                             ["time_s", "rud_deg", "fe_deg"], rows),
                                  report=notes.append)
+    # Clamped to the envelope's top, 45 deg, in radians and back: rounding only.
     assert trajectory.rud_deg.max() == pytest.approx(45.0, abs=1e-12)
     np.testing.assert_array_equal(np.flatnonzero(trajectory.clamped), [100, 101, 500])
     assert trajectory.facts["clamped_rows"] == {"rud": 3}
@@ -544,7 +550,8 @@ def test_an_imu_recording_runs_with_flags(tmp_path):
     assert "duplicate timestamp(s)" in stderr and "segment(s) kept" in stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["segments"]["count"] > 1
-    # The resting posture removed: 25 deg of yaw (as -Yaw, RUD -25) and 4 deg of pitch.
+    # The resting posture removed: 25 deg of yaw (as -Yaw, RUD -25) and 4 deg of pitch,
+    # written to 3 decimals: 0.01 deg is rounding slack, a missed sign would be 50 deg.
     offsets = summary["recording"]["neutral_offsets_deg"]
     assert offsets["rud"] == pytest.approx(-25.0, abs=0.01)
     assert offsets["fe"] == pytest.approx(4.0, abs=0.01)
