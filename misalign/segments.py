@@ -56,11 +56,21 @@ def evaluate_by_segment(case, level, segments, report=None):
     parts = []
     for start, stop in segments:
         piece = case_with(case.design, case.settings, segment_motion(case.motion, start, stop),
-                          case.preparation)
+                          _segment_preparation(case.preparation, case.motion.samples,
+                                               start, stop))
         trajectory = evaluate(piece, level, report=report)
         parts.append((trajectory, read_loads(piece, trajectory)))
     return (_joined_trajectories([t for t, _ in parts], case.motion.time_s, level),
             _joined_loads([loads for _, loads in parts]))
+
+
+def _segment_preparation(preparation, samples, start, stop):
+    """The design's preparation for samples start..stop: per-sample drive-law inputs
+    (e.g. active_d2's d2 estimate) cut to the segment, everything else as resolved."""
+    inputs = {name: (value[start:stop] if isinstance(value, np.ndarray)
+                     and value.shape[:1] == (samples,) else value)
+              for name, value in preparation.law_inputs.items()}
+    return dataclasses.replace(preparation, law_inputs=inputs)
 
 
 def _joined_trajectories(parts, time_s, level) -> PlantTrajectory:

@@ -555,3 +555,19 @@ def test_an_imu_recording_runs_with_flags(tmp_path):
     offsets = summary["recording"]["neutral_offsets_deg"]
     assert offsets["rud"] == pytest.approx(-25.0, abs=0.01)
     assert offsets["fe"] == pytest.approx(4.0, abs=0.01)
+
+
+def test_per_sample_drive_law_inputs_are_cut_to_each_segment(tmp_path):
+    """active_d2's carriage follows its d2 estimate, an input per sample of the whole
+    recording: each segment must get its own part, so with the study's own d2 model the
+    misalignment vanishes in every segment."""
+    rows = motion_rows(0.0, 2.0) + motion_rows(3.0, 5.0, phase=1.0)
+    path = write_rows(tmp_path / "rec.csv", ["time_s", "rud_deg", "fe_deg"], rows)
+    status, _, stderr = run_study_command(["--design", "active_d2", "--trajectory", path,
+                                           "--d2-model", "two-row", "--out", tmp_path / "o"])
+    assert status == 0, stderr
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["segments"]["count"] == 2
+    # Zero up to the rounding of mm -> m -> N (a slide one segment off would leave the
+    # centre's whole travel, about 0.5 mm: ~1 N).
+    assert summary["metrics"]["hand_force_peak_n"] < 1e-9
