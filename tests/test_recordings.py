@@ -363,31 +363,37 @@ def test_a_mot_written_by_the_tool_reads_back_identical(tmp_path, samples, rate_
 
 # ------------------------------------------------------- columnar reader = careful reader
 
+def _decimal(sign, whole, fraction, zeros, pad):
+    whole_text = "" if (whole == 0 and fraction and zeros == 0 and pad == 2) else str(whole)
+    text = f"{sign}{'0' * zeros}{whole_text}" + (f".{fraction}" if fraction is not None else "")
+    return " " + text if pad == 1 else text
+
+
+# Plain decimals as loggers write them: signs, leading zeros, "12." and ".5", a space.
 decimal_text = st.builds(
-    lambda sign, whole, fraction, zeros: f"{sign}{'0' * zeros}{whole}" + (
-        f".{fraction}" if fraction is not None else ""),
-    st.sampled_from(["", "-", "+"]), st.integers(min_value=0, max_value=179),
+    _decimal, st.sampled_from(["", "-", "+"]), st.integers(min_value=0, max_value=179),
     st.one_of(st.none(), st.text("0123456789", min_size=0, max_size=14)),
-    st.integers(min_value=0, max_value=2))
+    st.integers(min_value=0, max_value=2), st.integers(min_value=0, max_value=2))
 
 
-@given(cells=st.lists(st.tuples(decimal_text, decimal_text), min_size=2, max_size=40),
-       start=st.sampled_from(["0", "12.5", "3600.125", "-1.5"]),
+@given(cells=st.lists(st.tuples(decimal_text, decimal_text, decimal_text), min_size=2,
+                      max_size=40),
+       start=st.sampled_from(["0", "12.5", "3600.125", "-1.5", ".25"]),
        step=st.sampled_from(["0.01", "0.005", "0.0083", "1"]))
 @FILE_EXAMPLES
 def test_the_columnar_reader_gives_the_careful_readers_numbers_bit_for_bit(
         tmp_path, cells, start, step):
     import decimal
     times = [str(decimal.Decimal(start) + k * decimal.Decimal(step)) for k in range(len(cells))]
-    path = write_rows(tmp_path / "plain.csv", ["time_s", "rud_deg", "fe_rad"],
-                      [(t, a, b) for t, (a, b) in zip(times, cells)])
+    path = write_rows(tmp_path / "plain.csv", ["time_s", "rud_deg", "fe_rad", "d2_mm"],
+                      [(t, *row) for t, row in zip(times, cells)])
     fast = read_recording(path, "plain.csv", columns=None, a4_mm=None, sensor_origin_mm=None,
                           report_note=lambda note: None)
     assert isinstance(fast.line_numbers, range)  # it did take the columnar path
     header, rows, _ = _read_rows(path, "plain.csv")
     careful = _recorded_series("plain.csv", header, CarefulColumns("plain.csv", rows),
                                _validated_mapping(None), None, None, lambda note: None)
-    for name in ("time_s", "rud_rad", "fe_rad"):
+    for name in ("time_s", "rud_rad", "fe_rad", "d2_mm"):
         assert getattr(fast, name).tobytes() == getattr(careful, name).tobytes(), name
     assert list(fast.line_numbers) == careful.line_numbers
 

@@ -83,6 +83,16 @@ def _numpy(array) -> np.ndarray:
                          offset=array.offset * dtype.itemsize).copy()
 
 
+def _arrow_errors_fall_back(function, *arguments):
+    """function(*arguments), any pyarrow complaint turned into ColumnarUnavailable: the
+    careful reader then reads the file and names the cell."""
+    import pyarrow
+    try:
+        return function(*arguments)
+    except pyarrow.ArrowException:
+        raise ColumnarUnavailable("pyarrow could not convert a column") from None
+
+
 def columnar_columns(path: Path, name: str):
     """(header cells, ColumnarColumns) of a plain CSV, or raise ColumnarUnavailable."""
     try:
@@ -170,6 +180,12 @@ class ColumnarColumns:
 
     def times(self, index, label, report_note):
         """Seconds since the first row: float of the exact decimal difference."""
+        return _arrow_errors_fall_back(self._times, index)
+
+    def numbers(self, index, label, scale=1.0, *, degrees=False):
+        return _arrow_errors_fall_back(self._numbers, index, scale, degrees)
+
+    def _times(self, index):
         negative, mantissa, exponent = self._parts(self._text(index))
         scale = int(-exponent.min())
         if scale > _MAX_DIGITS or int(mantissa.max()) >= 10 ** (_MAX_DIGITS - scale):
@@ -182,7 +198,7 @@ class ColumnarColumns:
         # Both operands exact, so the one division rounds once, as float(Decimal) does.
         return relative.astype(np.float64) / 10.0 ** scale
 
-    def numbers(self, index, label, scale=1.0, *, degrees=False):
+    def _numbers(self, index, scale, degrees):
         import pyarrow
         import pyarrow.compute as compute
         cells = self._text(index)
