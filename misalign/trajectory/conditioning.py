@@ -202,7 +202,8 @@ def condition_recording(recording: RecordedSeries, *, sample_rate_hz, max_gap_s,
     time_s, series, line_numbers, clamped = _merge_duplicate_timestamps(
         recording, clamped_rows, report_note)
     pieces, facts = _split_at_gaps(name, time_s, line_numbers, recording.time_label,
-                                   max_gap_s, on_gap, min_segment_s, report_note)
+                                   max_gap_s, on_gap, min_segment_s, sample_rate_hz,
+                                   report_note)
     grids, outputs, marks, resampled = [], [], [], []
     for start, stop in pieces:
         piece_time = time_s[start:stop]
@@ -290,7 +291,7 @@ def _merge_duplicate_times(time_s, series, line_numbers):
 
 
 def _split_at_gaps(name, time_s, line_numbers, time_label, max_gap_s, on_gap, min_segment_s,
-                   report_note):
+                   sample_rate_hz, report_note):
     """([(start, stop) rows of each kept segment], facts about the segments)."""
     steps_s = np.diff(time_s)
     long_gaps = np.flatnonzero(steps_s > max_gap_s)
@@ -319,7 +320,8 @@ def _split_at_gaps(name, time_s, line_numbers, time_label, max_gap_s, on_gap, mi
     kept = []
     for start, stop in pieces:
         span_s = float(time_s[stop - 1] - time_s[start])
-        if span_s < min_segment_s or stop - start < 2:
+        # A part must also hold two samples of the grid it will be resampled onto.
+        if span_s < min_segment_s or stop - start < 2 or span_s * sample_rate_hz < 1 - 1e-9:
             facts["dropped"].append({"start_s": float(time_s[start]),
                                      "end_s": float(time_s[stop - 1]),
                                      "rows": [line_numbers[start], line_numbers[stop - 1]]})
