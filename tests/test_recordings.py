@@ -378,8 +378,10 @@ decimal_text = st.builds(
 
 @given(cells=st.lists(st.tuples(decimal_text, decimal_text, decimal_text), min_size=2,
                       max_size=40),
-       start=st.sampled_from(["0", "12.5", "3600.125", "-1.5", ".25"]),
-       step=st.sampled_from(["0.01", "0.005", "0.0083", "1"]))
+       start=st.sampled_from(["0", "12.5", "3600.125", "-1.5", ".25", "3600.0000000000005"]),
+       # The last two: float reprs, 17 digits, too wide for one int64 at a common scale.
+       step=st.sampled_from(["0.01", "0.005", "0.0083", "1", "0.015000000000000001",
+                             "0.33333333333333331"]))
 @FILE_EXAMPLES
 def test_the_columnar_reader_gives_the_careful_readers_numbers_bit_for_bit(
         tmp_path, cells, start, step):

@@ -37,6 +37,10 @@ class ColumnarUnavailable(Exception):
     """The columnar reader does not take this file; the careful reader will."""
 
 
+class _TooWide(ColumnarUnavailable):
+    """More digits than one int64 holds: times then go the double-double way."""
+
+
 # At most 18 significant digits fit an int64 exactly.
 _MAX_DIGITS = 18
 # Powers of ten, 10^k for k in this range, times pi/180 as double-doubles.
@@ -168,7 +172,7 @@ class ColumnarColumns:
         text, unsigned, digits = cells
         significant = compute.utf8_length(compute.utf8_ltrim(digits, "0"))
         if compute.max(significant).as_py() > _MAX_DIGITS:
-            raise ColumnarUnavailable("too many digits")
+            raise _TooWide("too many digits")
         # Leading zeros parse as they are. (No Python scalars in these kernels: pyarrow
         # converting one imports pandas, ~0.2 s a run.)
         mantissa = _numpy(compute.cast(digits, pyarrow.int64()))
@@ -186,17 +190,81 @@ class ColumnarColumns:
         return _arrow_errors_fall_back(self._numbers, index, scale, degrees)
 
     def _times(self, index):
-        negative, mantissa, exponent = self._parts(self._text(index))
-        scale = int(-exponent.min())
-        if scale > _MAX_DIGITS or int(mantissa.max()) >= 10 ** (_MAX_DIGITS - scale):
-            raise ColumnarUnavailable("times beyond int64 at a common scale")
-        units = mantissa * (10 ** (scale + exponent))  # every time in 10^-scale s
-        units = np.where(negative, -units, units)
-        relative = units - units[0]
-        if np.abs(relative).max() >= 2 ** 53:
-            raise ColumnarUnavailable("time differences beyond 2^53 units")
+        cells = self._text(index)
+        try:
+            negative, mantissa, exponent = self._parts(cells)
+            scale = int(-exponent.min())
+            if scale > _MAX_DIGITS or int(mantissa.max()) >= 10 ** (_MAX_DIGITS - scale):
+                raise _TooWide("times beyond int64 at a common scale")
+            units = mantissa * (10 ** (scale + exponent))  # every time in 10^-scale s
+            units = np.where(negative, -units, units)
+            relative = units - units[0]
+            if np.abs(relative).max() >= 2 ** 53:
+                raise _TooWide("time differences beyond 2^53 units")
+        except _TooWide:
+            # Long stamps (float reprs such as 1234.5010000000002): whole seconds and
+            # fraction apart.
+            return self._wide_times(cells)
         # Both operands exact, so the one division rounds once, as float(Decimal) does.
         return relative.astype(np.float64) / 10.0 ** scale
+
+    def _wide_times(self, cells):
+        """Seconds since the first row for stamps whose digits overflow one int64:
+        (whole - whole0) + (fraction - fraction0) / 10^s, the second term a double-double,
+        the sum rounded once (ambiguous roundings through decimal arithmetic)."""
+        import pyarrow
+        import pyarrow.compute as compute
+        text, unsigned, _ = cells
+        count = len(text)
+        pointed = compute.replace_substring_regex(unsigned, pattern=r"^([^.]*)$",
+                                                  replacement=r"\1.")
+        pieces = compute.split_pattern(pointed, ".", max_splits=1).flatten()
+        if len(pieces) != 2 * count:
+            raise ColumnarUnavailable("not one point per stamp")
+
+        def every_other(first):
+            positions = np.arange(first, 2 * count, 2, dtype=np.int64)
+            return pieces.take(pyarrow.Array.from_buffers(
+                pyarrow.int64(), count, [None, pyarrow.py_buffer(positions)]))
+
+        whole, fraction = every_other(0), every_other(1)
+        digits = int(compute.max(compute.utf8_length(fraction)).as_py())
+        if digits > _MAX_DIGITS or compute.max(compute.utf8_length(whole)).as_py() > 15:
+            raise ColumnarUnavailable("stamps too long even apart")
+        whole = compute.replace_substring_regex(whole, pattern="^$", replacement="0")
+        sign = np.where(_numpy(compute.starts_with(text, "-").cast(pyarrow.int8())) == 1, -1, 1)
+        seconds = sign * _numpy(compute.cast(whole, pyarrow.int64()))
+        parts = np.zeros(count, dtype=np.int64)
+        if digits:
+            padded = compute.utf8_rpad(fraction, width=digits, padding="0")
+            parts = sign * _numpy(compute.cast(padded, pyarrow.int64()))
+        whole_s = (seconds - seconds[0]).astype(np.float64)  # exact: |.| < 10^15
+        fraction_units = parts - parts[0]                    # exact: |.| < 2 x 10^18
+        power = 10.0 ** digits
+        high = fraction_units.astype(np.float64)
+        low = (fraction_units - high.astype(np.int64)).astype(np.float64)
+        quotient = high / power
+        product, error = _exact_product(quotient, power)
+        remainder = ((high - product) - error) + low
+        correction = remainder / power
+        total = whole_s + quotient
+        virtual = total - whole_s
+        sum_error = (whole_s - (total - virtual)) + (quotient - virtual)
+        tail = sum_error + correction
+        result = total + tail
+        residual = tail - (result - total)
+        magnitude = np.abs(result)
+        bound = 2.0 ** -100 * (np.abs(quotient) + np.abs(whole_s) + magnitude)
+        ambiguous = np.abs(residual) >= 0.5 * np.spacing(magnitude) - bound
+        ambiguous |= (magnitude > 0) & (np.frexp(magnitude)[0] == 0.5)
+        ambiguous[0] = False
+        if ambiguous.any():
+            first = decimal.Decimal(text[0].as_py())
+            for position in np.flatnonzero(ambiguous):
+                result[position] = float(_DECIMAL_CONTEXT.subtract(
+                    decimal.Decimal(text[int(position)].as_py()), first))
+        result[0] = 0.0
+        return result
 
     def _numbers(self, index, scale, degrees):
         import pyarrow
