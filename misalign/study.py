@@ -8,8 +8,12 @@ registry (--design list), the two joined by compliant cuffs (Drake
 LinearBushingRollPitchYaw). The recording's angles drive both; d2 comes from a d2 model
 (or the recording's own d2 column).
 
-One design writes timeseries.csv (one row per sample), summary.json (metrics, versions,
-every parameter) and strap_loads.png into --out and prints the metrics. Several designs
+One design writes timeseries.csv (one row per sample; --format parquet:
+timeseries.parquet), summary.json (metrics, segments, versions, every parameter),
+motion.mot (the wrist's and the exo's angles for OpenSim) and strap_loads.png into --out
+and prints the metrics. A real recording's gaps, time window and neutral posture are
+flags too (--on-gap, --max-gap-s, --start-s/--end-s, --neutral-from; README, "Trajectory
+files"). Several designs
 (--design all or a comma list) or d2 models write comparison.csv, comparison.png,
 report.html and each case's files in --out/<design>/, and print one ranked table.
 
@@ -17,6 +21,9 @@ Example:
     python -m misalign.study --design fixed_axis
     python -m misalign.study --design all --level quasi-static
     python -m misalign.study --design fixed_axis --mode human-led --level dynamic
+    python -m misalign.study --design fixed_axis --trajectory imu.csv \
+        --columns time_s=Time,fe_deg=Pitch,rud_deg=-Yaw --neutral-calibration-s 2
+    python -m misalign.study --design fixed_axis --trajectory ik_result.mot
 """
 
 from __future__ import annotations
