@@ -386,7 +386,9 @@ decimal_text = st.builds(
 def test_the_columnar_reader_gives_the_careful_readers_numbers_bit_for_bit(
         tmp_path, cells, start, step):
     import decimal
-    times = [str(decimal.Decimal(start) + k * decimal.Decimal(step)) for k in range(len(cells))]
+    # Fixed-point text ("0E-18" would be exponent notation, the careful reader's alone).
+    times = [format(decimal.Decimal(start) + k * decimal.Decimal(step), "f")
+             for k in range(len(cells))]
     path = write_rows(tmp_path / "plain.csv", ["time_s", "rud_deg", "fe_rad", "d2_mm"],
                       [(t, *row) for t, row in zip(times, cells)])
     fast = read_recording(path, "plain.csv", columns=None, a4_mm=None, sensor_origin_mm=None,
