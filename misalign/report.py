@@ -62,45 +62,128 @@ def timeseries_columns(motion, loads, settings, centre_offset_mm):
     return columns
 
 
+def _arrow_table(columns):
+    """A pyarrow table of the (N,) columns: int64 where the column is integer, float64
+    otherwise. Built from the arrays' buffers, since pyarrow.table() on numpy arrays
+    imports pandas (~0.2 s a run)."""
+    import pyarrow
+    arrays = []
+    for values in columns.values():
+        values = np.asarray(values)
+        integer = np.issubdtype(values.dtype, np.integer) or values.dtype == bool
+        values = np.ascontiguousarray(values, dtype=np.int64 if integer else np.float64)
+        arrays.append(pyarrow.Array.from_buffers(
+            pyarrow.int64() if integer else pyarrow.float64(), len(values),
+            [None, pyarrow.py_buffer(values)]))
+    return pyarrow.Table.from_arrays(arrays, names=list(columns))
+
+
 def write_csv(path, columns):
-    names = list(columns)
-    table = np.column_stack([np.asarray(columns[name], dtype=float) for name in names])
-    # repr-exact numbers: the same run gives the same bytes, and nothing is rounded away.
-    with open(path, "w", newline="") as stream:
-        stream.write(",".join(names) + "\n")
-        for row in table:
-            stream.write(",".join(repr(float(v)) for v in row) + "\n")
+    """The columns as CSV through pyarrow's columnar writer: every number the shortest
+    text that reads back to the same double (nothing rounded away, the same run gives
+    the same bytes), about 20x faster than formatting row by row in Python."""
+    import pyarrow.csv
+    with open(path, "wb") as stream:
+        # The header unquoted, as before (pyarrow quotes header names).
+        stream.write((",".join(columns) + "\n").encode())
+        pyarrow.csv.write_csv(_arrow_table(columns), stream,
+                              pyarrow.csv.WriteOptions(include_header=False,
+                                                       quoting_style="none"))
+
+
+def write_parquet(path, columns):
+    """The columns as Parquet (typed float64/int64 columns, compressed): for long
+    recordings, several times smaller and faster than CSV to write and to read."""
+    import pyarrow.parquet
+    pyarrow.parquet.write_table(_arrow_table(columns), path, compression="zstd")
+
+
+def write_motion_mot(path, columns, title):
+    """An OpenSim motion file of the wrist's and the exo's angles (degrees): ``time``,
+    the wrist's ``flexion`` and ``deviation`` (OpenSim's wrist coordinates, the same signs
+    as fe and rud) and every exo joint angle column ``exo_*_deg`` (not their errors nor
+    a strapped base's rotation), so
+    a study opens in OpenSim's GUI beside the model. Values as the shortest round-trip
+    text of the doubles."""
+    import pyarrow.csv
+    from misalign.trajectory.opensim import mot_header
+    selected = {"time": columns["time_s"], "flexion": columns["fe_deg"],
+                "deviation": columns["rud_deg"]}
+    selected.update({name: values for name, values in columns.items()
+                     if name.startswith("exo_") and name.endswith("_deg")
+                     and not name.endswith("_error_deg") and not name.startswith("exo_base_")})
+    with open(path, "wb") as stream:
+        stream.write(mot_header(title, rows=len(columns["time_s"]), labels=list(selected),
+                                in_degrees=True).encode())
+        pyarrow.csv.write_csv(_arrow_table(selected), stream,
+                              pyarrow.csv.WriteOptions(include_header=False, delimiter="\t",
+                                                       quoting_style="none"))
+
+
+# A plot line needs about two points per pixel across the figure (990 at 9 in and
+# 110 dpi): longer series are drawn as the minimum and maximum of each of this many
+# buckets, which keeps every peak visible and the plot's cost independent of length.
+PLOT_BUCKETS = 1000
+
+
+def decimated_for_plot(time_s, values, buckets=PLOT_BUCKETS):
+    """(time_s, values) with at most about 2 * ``buckets`` points: each bucket's minimum
+    and maximum in time order (the series itself when it is short enough), so every
+    peak survives."""
+    time_s, values = np.asarray(time_s), np.asarray(values)
+    if len(time_s) <= 2 * buckets:
+        return time_s, values
+    size = -(-len(values) // buckets)  # samples per bucket, the last one shorter
+    whole = len(values) // size * size
+    blocks = values[:whole].reshape(-1, size)
+    starts = np.arange(0, whole, size)
+    lows = [starts + blocks.argmin(axis=1)]
+    highs = [starts + blocks.argmax(axis=1)]
+    if whole < len(values):
+        lows.append([whole + int(np.argmin(values[whole:]))])
+        highs.append([whole + int(np.argmax(values[whole:]))])
+    low, high = np.concatenate(lows), np.concatenate(highs)
+    index = np.column_stack([np.minimum(low, high), np.maximum(low, high)]).ravel()
+    return time_s[index], values[index]
 
 
 def _plot(path, columns, title):
-    import matplotlib
-    matplotlib.use("Agg")
-    from matplotlib import pyplot
+    # The object-oriented API without pyplot: pyplot's import and its figure manager
+    # cost a study about 0.2 s, and a fixed layout saves tight_layout's text measuring.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    figure, (top, middle, bottom) = pyplot.subplots(3, 1, figsize=(9, 8), sharex=True)
+    figure = Figure(figsize=(9, 8))
+    FigureCanvasAgg(figure)
+    top, middle, bottom = figure.subplots(3, 1, sharex=True)
     t = columns["time_s"]
-    top.plot(t, columns["fe_deg"], label="FE (flexion +)")
-    top.plot(t, columns["rud_deg"], label="RUD (ulnar +)")
+
+    def line(axes, name, *style, **options):
+        axes.plot(*decimated_for_plot(t, columns[name]), *style, **options)
+
+    line(top, "fe_deg", label="FE (flexion +)")
+    line(top, "rud_deg", label="RUD (ulnar +)")
     top.set_ylabel("wrist angle (deg)")
     top.legend(loc="upper right")
     for axis in AXES:
-        middle.plot(t, columns[f"hand_disp_{axis}_mm"], label=f"hand {axis}")
-    middle.plot(t, columns["hand_disp_mm"], "k", label="hand |disp|")
+        line(middle, f"hand_disp_{axis}_mm", label=f"hand {axis}")
+    line(middle, "hand_disp_mm", "k", label="hand |disp|")
     if np.any(columns["forearm_disp_mm"]):
-        middle.plot(t, columns["forearm_disp_mm"], "k--", label="forearm |disp|")
+        line(middle, "forearm_disp_mm", "k--", label="forearm |disp|")
     middle.set_ylabel("strap displacement (mm)")
     middle.legend(loc="upper right", fontsize="small")
     for axis in AXES:
-        bottom.plot(t, columns[f"hand_force_{axis}_n"], label=f"hand {axis}")
-    bottom.plot(t, columns["hand_force_n"], "k", label="hand |force|")
+        line(bottom, f"hand_force_{axis}_n", label=f"hand {axis}")
+    line(bottom, "hand_force_n", "k", label="hand |force|")
     bottom.set_ylabel("strap force on hand (N)")
     bottom.set_xlabel("time (s)")
     bottom.legend(loc="upper right", fontsize="small")
     top.set_title(title)
-    figure.tight_layout()
-    # No software/date metadata keeps the PNG byte-identical across runs.
-    figure.savefig(path, dpi=110, metadata={"Software": None})
-    pyplot.close(figure)
+    figure.subplots_adjust(left=0.08, right=0.98, top=0.96, bottom=0.06, hspace=0.08)
+    # No software/date metadata keeps the PNG byte-identical across runs; the lightest
+    # zlib level encodes ~4x faster than the default for a slightly larger file.
+    figure.savefig(path, dpi=110, metadata={"Software": None},
+                   pil_kwargs={"compress_level": 1})
 
 
 def write_json(path, value):
@@ -109,10 +192,15 @@ def write_json(path, value):
         stream.write("\n")
 
 
-def write_case_files(directory, *, columns, summary, plot_title):
-    """timeseries.csv, summary.json and strap_loads.png into an existing directory."""
+def write_case_files(directory, *, columns, summary, plot_title, timeseries_format="csv"):
+    """timeseries.csv (or .parquet), summary.json, motion.mot and strap_loads.png into an
+    existing directory."""
     directory = Path(directory)
-    write_csv(directory / "timeseries.csv", columns)
+    if timeseries_format == "parquet":
+        write_parquet(directory / "timeseries.parquet", columns)
+    else:
+        write_csv(directory / "timeseries.csv", columns)
+    write_motion_mot(directory / "motion.mot", columns, plot_title)
     write_json(directory / "summary.json", summary)
     _plot(directory / "strap_loads.png", columns, plot_title)
 
