@@ -73,3 +73,15 @@ def test_the_shipped_trial_is_inside_the_domain(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["metrics"]["d2_outside_domain_fraction"] == 0.0
     assert summary["parameters"]["outside_domain"] == "clamp"
+
+
+def test_active_d2_keeps_its_estimator_inside_the_domain(offset_trial, tmp_path):
+    """The device's controller evaluates its d2 estimate as the study does its d2
+    model: clamped to the domain, never at the printed law's pole or in the valley. With
+    the study's own model as estimator the misalignment then vanishes (round-off)."""
+    status, _, stderr = run(["--design", "active_d2", "--trajectory", offset_trial,
+                             "--out", tmp_path])
+    assert status == 0, stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["metrics"]["d2_outside_domain_fraction"] > 0.05
+    assert summary["metrics"]["hand_force_peak_n"] < 1e-9

@@ -51,8 +51,12 @@ class ActiveD2Design(FixedAxisDesign):
 
     def prepare(self, parameters, *, centre_mm, motion, d2_model, objective=None):
         from misalign.designs.base import Preparation
+        from misalign.d2 import evaluate_d2
         estimator = self.estimator(parameters, d2_model)
-        estimate_mm = np.asarray(estimator(motion.rud_rad, motion.fe_rad), dtype=float)
+        # The device's controller keeps its estimator inside the estimator's domain of
+        # validity, as the study does with its own d2 model: clamped, never at a pole.
+        estimate_mm = np.array(evaluate_d2(estimator, motion.rud_rad, motion.fe_rad,
+                                           policy="clamp").d2_mm, dtype=float)
         name = getattr(estimator, "name", str(parameters.estimator_d2_model))
         return Preparation(parameters=parameters, centre_mm=centre_mm,
                            facts={"estimator_d2_model": name},
