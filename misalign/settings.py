@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from misalign.ranges import bounded, range_violation
+from misalign.recording_settings import RecordingSettings, validate_recording
 
 
 class SettingsError(ValueError):
@@ -241,12 +242,17 @@ class StudySettings:
     # Dynamic level: None picks a step from the strap stability limit.
     time_step_s: float | None = bounded(None, 1e-5, 0.1, unit="s",
                                         why="below 1e-5 s a dynamic run takes hours")
+    # How timeseries is written: "csv" (timeseries.csv) or "parquet" (timeseries.parquet,
+    # columnar and typed, for long recordings).
+    timeseries_format: str = "csv"
     seed: int = bounded(0, 0, 2**32 - 1, why="numpy's seed range")
     anthropometry: Anthropometry = field(default_factory=Anthropometry)
     hand_strap: StrapSettings = field(default_factory=StrapSettings)
     forearm_strap: StrapSettings = field(default_factory=StrapSettings)
     exo: ExoSettings = field(default_factory=ExoSettings)
     comfort: ComfortSettings = field(default_factory=ComfortSettings)
+    # Gaps, time window, static neutral trial: the [recording] table.
+    recording: RecordingSettings = field(default_factory=RecordingSettings)
     # Design name -> its parameters (the [design.<name>] tables); designs not listed
     # use their defaults.
     design_parameters: dict = field(default_factory=dict)
@@ -292,13 +298,15 @@ MODES = ("robot-led", "human-led")
 MODE_DRIVE_MOUNT = {"robot-led": ("driven", "rigid"), "human-led": ("passive", "strapped")}
 MOUNTS = ("rigid", "strapped")
 LEVELS = ("kinematic", "quasi-static", "dynamic")
+TIMESERIES_FORMATS = ("csv", "parquet")
 # As misalign.d2.POLICIES (not imported: the settings stay free of the model code).
 OUTSIDE_DOMAIN_POLICIES = ("clamp", "refuse", "extrapolate")
 # Fields that moved out of [exo] into each design's own table.
 _MOVED_TO_DESIGN = ("base_mass_kg", "gimbal_mass_kg", "hand_link_mass_kg")
 
 _NESTED = {"anthropometry": Anthropometry, "hand_strap": StrapSettings,
-           "forearm_strap": StrapSettings, "exo": ExoSettings, "comfort": ComfortSettings}
+           "forearm_strap": StrapSettings, "exo": ExoSettings, "comfort": ComfortSettings,
+           "recording": RecordingSettings}
 
 
 def _jsonable(value):
@@ -433,6 +441,10 @@ def validate(settings: StudySettings, where="settings"):
     if violation:
         raise SettingsError(f"{where}: {violation}")
     validate_comfort(settings.comfort, where)
+    validate_recording(settings.recording, where)
+    if settings.timeseries_format not in TIMESERIES_FORMATS:
+        raise SettingsError(f"{where}: field timeseries_format (--format) must be one of "
+                            f"{', '.join(TIMESERIES_FORMATS)}, got {settings.timeseries_format!r}")
     for design_name, parameters in settings.design_parameters.items():
         violation = range_violation(parameters, prefix=f"design.{design_name}.")
         if violation:
@@ -459,7 +471,8 @@ def validate_comfort(comfort: ComfortSettings, where="settings"):
 
 def load_settings(path) -> StudySettings:
     """Read a study TOML file (top-level fields plus [anthropometry], [hand_strap],
-    [forearm_strap], [exo] and [comfort] tables) into validated StudySettings."""
+    [forearm_strap], [exo], [comfort] and [recording] tables) into validated
+    StudySettings."""
     path = Path(path)
     try:
         with path.open("rb") as stream:

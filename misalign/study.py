@@ -8,8 +8,12 @@ registry (--design list), the two joined by compliant cuffs (Drake
 LinearBushingRollPitchYaw). The recording's angles drive both; d2 comes from a d2 model
 (or the recording's own d2 column).
 
-One design writes timeseries.csv (one row per sample), summary.json (metrics, versions,
-every parameter) and strap_loads.png into --out and prints the metrics. Several designs
+One design writes timeseries.csv (one row per sample; --format parquet:
+timeseries.parquet), summary.json (metrics, segments, versions, every parameter),
+motion.mot (the wrist's and the exo's angles for OpenSim) and strap_loads.png into --out
+and prints the metrics. A real recording's gaps, time window and neutral posture are
+flags too (--on-gap, --max-gap-s, --start-s/--end-s, --neutral-from; README, "Trajectory
+files"). Several designs
 (--design all or a comma list) or d2 models write comparison.csv, comparison.png,
 report.html and each case's files in --out/<design>/, and print one ranked table.
 
@@ -24,6 +28,9 @@ Example:
     python -m misalign.study --design fixed_axis
     python -m misalign.study --design all --level quasi-static
     python -m misalign.study --design fixed_axis --mode human-led --level dynamic
+    python -m misalign.study --design fixed_axis --trajectory imu.csv \
+        --columns time_s=Time,fe_deg=Pitch,rud_deg=-Yaw --neutral-calibration-s 2
+    python -m misalign.study --design fixed_axis --trajectory ik_result.mot
 """
 
 from __future__ import annotations
@@ -59,6 +66,10 @@ def build_argument_parser():
         "--out", default=None, metavar="DIR",
         help="output directory (default results/DESIGN-MODE-LEVEL, or "
              "results/comparison-MODE-LEVEL for several designs)")
+    parser.add_argument(
+        "--format", default=None, choices=("csv", "parquet"),
+        help="the time series as timeseries.csv (default) or timeseries.parquet "
+             "(columnar and typed: smaller and faster for long recordings)")
     group = parser.add_argument_group("viewer")
     group.add_argument("--view", action="store_true",
                        help="after the study, serve the 3D viewer (see python -m "
@@ -128,7 +139,8 @@ def _main(parser, arguments):
     if len(runs) == 1:
         write_study(runs[0], out_dir)
         print(format_metrics(runs[0]))
-        print(f"wrote {out_dir / 'timeseries.csv'}, summary.json, strap_loads.png")
+        print(f"wrote {out_dir / ('timeseries.' + settings.timeseries_format)}, summary.json, "
+              "motion.mot, strap_loads.png")
     else:
         from misalign.comparison import format_table, write_comparison
         write_comparison(runs, out_dir)
