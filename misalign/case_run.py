@@ -112,15 +112,19 @@ def subject_motion(context: StudyContext, case: CaseSpec):
     base = base_d2_model(case.d2_model)
     if key not in _MOTIONS:
         from misalign.motion import wrist_motion
+        from misalign.segments import with_segment_rates
         trajectory = subject_trajectory(context, case)
         if len(_MOTIONS) > 64:
             _MOTIONS.clear()
         # A recording's own d2 (measured on one person) is used as it is.
-        _MOTIONS[key] = wrist_motion(
+        motion = wrist_motion(
             trajectory.time_s, trajectory.rud_rad, trajectory.fe_rad,
             d2_model=OffsetD2(base, case.subject.d2_offset_mm), d2_mm=trajectory.d2_mm,
             outside_domain=context.settings.outside_domain)
-    return _MOTIONS[key], base
+        # A recording split at its gaps: rates within each segment (misalign.segments).
+        _MOTIONS[key] = (with_segment_rates(motion, trajectory.segments), trajectory)
+    motion, trajectory = _MOTIONS[key]
+    return motion, base, trajectory
 
 
 def case_settings(context: StudyContext, case: CaseSpec, *, swept=True):
@@ -155,7 +159,7 @@ def run_case_spec(context: StudyContext, case: CaseSpec):
     from misalign.runner import _refuse_non_finite
     settings = case_settings(context, case)
     design = design_by_name(case.design)
-    motion, base = subject_motion(context, case)
+    motion, base, trajectory = subject_motion(context, case)
     aligned_mm = neutral_of(base)
     centre_mm = settings.exo.centre_mm if settings.exo.centre_mm is not None else aligned_mm
     if design.name == "fixed_axis_tuned":
@@ -165,7 +169,12 @@ def run_case_spec(context: StudyContext, case: CaseSpec):
     else:
         prepared = prepare_case(design, settings, motion, d2_model=base, centre_mm=centre_mm)
     level = case_level(prepared, context.level, fallback=True)
-    loads = read_loads(prepared, evaluate(prepared, level))
+    if len(trajectory.segments) > 1 or trajectory.time_s[0] != 0.0:
+        # A recording split at its gaps, or a window: segment by segment, as run_case.
+        from misalign.segments import evaluate_by_segment
+        _, loads = evaluate_by_segment(prepared, level, trajectory.segments)
+    else:
+        loads = read_loads(prepared, evaluate(prepared, level))
     metrics = study_metrics(motion, loads, settings, prepared.centre_offset_mm)
     _refuse_non_finite(design, level, motion, loads, metrics)
     return prepared.centre_mm, level, prepared.system.mount, metrics

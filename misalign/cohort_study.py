@@ -16,6 +16,7 @@ already in ``DIR/journal/`` are not run again. Output files:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -46,17 +47,15 @@ class CohortRun:
 
 
 def load_recordings(study: StudyFile):
-    from misalign.trajectory import TrajectoryError, load_trajectory
+    """Every recording, loaded once here as a single study loads it (the [settings]'
+    columns, sample rate, gaps, window, calibration, low-pass), then sent to the workers."""
+    from misalign.runner import load_study_trajectory
     recordings = {}
-    settings = study.settings
     for path in study.trajectories.files:
         try:
-            recordings[path] = load_trajectory(
-                path, sample_rate_hz=settings.sample_rate_hz,
-                neutral_calibration_s=settings.neutral_calibration_s,
-                lowpass_hz=settings.lowpass_hz, a4_mm=settings.anthropometry.a4_mm,
-                sensor_origin_mm=settings.sensor_origin_mm)
-        except TrajectoryError as error:
+            recordings[path] = load_study_trajectory(
+                dataclasses.replace(study.settings, trajectory=path))
+        except StudyError as error:
             raise StudyError(f"{study.path} [trajectories] files: {error}") from None
     return recordings
 

@@ -407,7 +407,7 @@ def parse_study(table: dict, path: Path, text_sha256: str = "") -> StudyFile:
                        "d2_models", None, allow_all=False)
     d2_models = tuple(_d2_model(name, where, path.parent) for name in d2_models)
     settings_table = dict(_table(table.get("settings", {}), where, "settings"))
-    for key in ("design", "trajectory", "human", "d2_model", "columns"):
+    for key in ("design", "trajectory", "human", "d2_model"):
         if key in settings_table and not (key == "design" and isinstance(
                 settings_table[key], dict) and "name" not in settings_table[key]):
             raise SettingsError(f"{where} [settings]: field {key} is given by the study "

@@ -450,3 +450,48 @@ def test_recordings_run_for_every_subject(tmp_path):
     forces = {(Path(r["trajectory"]).name, r["subject"], r["hand_strap.stiffness_n_per_mm"]):
               r["hand_force_peak_n"] for r in rows}
     assert len(set(forces.values())) == len(forces)
+
+
+def test_a_recording_split_at_a_gap_runs_segment_by_segment_like_a_single_study(tmp_path):
+    """A recording with a 1 s gap is split in two segments (misalign.segments); a
+    subject with no offset and the base a4 gets exactly the single study's metrics
+    (1e-12 relative: the same computation, only reached through another path)."""
+    import dataclasses
+    from misalign.designs import design_by_name
+    from misalign.runner import load_study_trajectory, run_case
+    from misalign.settings import StudySettings
+    time_s = np.concatenate([np.arange(0, 201) / 50.0, 5.0 + np.arange(0, 201) / 50.0])
+    fe_deg = 25.0 * np.sin(2 * np.pi * time_s / 4.0)
+    rud_deg = 3.0 * np.sin(2 * np.pi * time_s / 6.0)
+    lines = ["time_s,rud_deg,fe_deg"] + [f"{float(t)!r},{float(r)!r},{float(f)!r}" for t, r, f in
+                                         zip(time_s, rud_deg, fe_deg)]
+    (tmp_path / "gap.csv").write_text("\n".join(lines) + "\n")
+    study = write_study(tmp_path, """
+designs = ["fixed_axis", "passive_slider"]
+level = "quasi-static"
+[trajectories]
+protocol = false
+files = ["gap.csv"]
+sample_rate_hz = 50.0
+[settings]
+sample_rate_hz = 50.0
+[cohort]
+subjects = 2
+a4_sd_mm = 0.0
+d2_offset_mean_mm = 0.0
+d2_offset_sd_mm = 0.0
+""")
+    status, _, stderr = run_study_command(["--study", study, "--workers", 1,
+                                           "--out", tmp_path / "out"])
+    assert status == 0, stderr
+    rows = table_rows(tmp_path / "out")
+    settings = dataclasses.replace(StudySettings(level="quasi-static", sample_rate_hz=50.0),
+                                   trajectory=str(tmp_path / "gap.csv"))
+    trajectory = load_study_trajectory(settings)
+    assert len(trajectory.segments) == 2
+    for design in ("fixed_axis", "passive_slider"):
+        single = run_case(settings, design_by_name(design), trajectory, fallback=True)
+        for row in (r for r in rows if r["design"] == design):
+            assert row["error"] == ""
+            for metric in ("hand_force_peak_n", "hand_shear_peak_kpa", "hand_disp_rms_mm"):
+                assert row[metric] == pytest.approx(single.metrics[metric], rel=1e-12)
