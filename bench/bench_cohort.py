@@ -9,6 +9,7 @@ The machine's load average is printed first: other processes on the two cores ta
 their share of the ratio.
 
 Run: python bench/bench_cohort.py [--subjects 25] [--duration-s 40] [--rate-hz 100]
+     [--repeats 2]
 """
 
 import argparse
@@ -83,6 +84,9 @@ def main(argv=None):
     parser.add_argument("--duration-s", type=float, default=40.0)
     parser.add_argument("--rate-hz", type=float, default=100.0)
     parser.add_argument("--workers", default="1,2")
+    parser.add_argument("--repeats", type=int, default=2,
+                        help="alternate 1- and 2-worker runs this many times and keep each "
+                             "one's best: other jobs on the cores come and go")
     arguments = parser.parse_args(argv)
     from misalign.cohort_study import run_cohort_study
     from misalign.study_file import load_study_file
@@ -94,19 +98,25 @@ def main(argv=None):
             subjects=arguments.subjects, duration_s=arguments.duration_s,
             cycles=max(1, round(arguments.duration_s / 4.0)), rate_hz=arguments.rate_hz))
         study = load_study_file(study_path)
-        one, two = plain_process_capacity(study_path)
-        print(f"plain processes, no Dask (200 passive_slider cases): 1 process {one:.2f} s, "
-              f"2 processes (each half) {two:.2f} s: this machine gives two processes "
-              f"{one / two:.2f}x now, the ceiling for the Dask ratio below")
         walls = {}
-        for workers in [int(w) for w in arguments.workers.split(",")]:
-            out = work / f"out-{workers}"
-            start = time.perf_counter()
-            run = run_cohort_study(study, out, workers=workers, progress_stream=sys.stderr)
-            walls[workers] = time.perf_counter() - start
-            print(f"{workers} worker(s): {len(run.rows)} cases in {walls[workers]:.1f} s, "
-                  f"{len(run.rows) / walls[workers]:.1f} cases/s; phases "
-                  + ", ".join(f"{k} {v:.1f}" for k, v in run.phases.items()))
+        for repeat in range(arguments.repeats):
+            one, two = plain_process_capacity(study_path)
+            print(f"plain processes, no Dask (200 passive_slider cases): 1 process "
+                  f"{one:.2f} s, 2 processes (each half) {two:.2f} s: this machine gives two "
+                  f"processes {one / two:.2f}x now, the ceiling for the Dask ratio")
+            for workers in [int(w) for w in arguments.workers.split(",")]:
+                out = work / f"out-{workers}"
+                shutil.rmtree(out, ignore_errors=True)
+                start = time.perf_counter()
+                run = run_cohort_study(study, out, workers=workers, progress_stream=sys.stderr)
+                wall = time.perf_counter() - start
+                walls[workers] = min(wall, walls.get(workers, wall))
+                print(f"{workers} worker(s): {len(run.rows)} cases in {wall:.1f} s, "
+                      f"{len(run.rows) / wall:.1f} cases/s; phases "
+                      + ", ".join(f"{k} {v:.1f}" for k, v in run.phases.items()))
+        print(f"best of {arguments.repeats}: " + ", ".join(
+            f"{w} worker(s) {wall:.1f} s ({1250 * arguments.subjects / 25 / wall:.1f} cases/s)"
+            for w, wall in walls.items()))
         if 1 in walls and 2 in walls:
             ratio = walls[1] / walls[2]
             print(f"speed-up 2 vs 1 workers: {ratio:.2f}x   target >= 1.7: "

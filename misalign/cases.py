@@ -106,11 +106,52 @@ def optimisation_case(stage, design, human, d2_model, trajectory, subject, value
                     values=tuple(values))
 
 
+def group_key(case: CaseSpec):
+    """Cases that share one subject's motion and one design's plant (and
+    fixed_axis_tuned's per-subject centre search)."""
+    return (case.design, case.human, case.d2_model, case.trajectory, case.subject.index)
+
+
+# Rough cost of a case by design, for the order batches are submitted in (a design's
+# passive joints are Newton solves; fixed_axis_tuned searches its centre once per
+# subject, about twenty evaluations).
+DESIGN_COST = {"fixed_axis": 1.0, "active_d2": 1.0, "fixed_axis_tuned": 1.0,
+               "passive_slider": 2.5, "floating_cuff": 3.0}
+SEARCH_COST = 20.0
+
+
+def batch_cost(batch):
+    cost = sum(DESIGN_COST.get(case.design, 2.0) for case in batch)
+    return cost + SEARCH_COST * len({group_key(c) for c in batch
+                                     if c.design == "fixed_axis_tuned"})
+
+
 def batches(cases, batch_size):
-    """Consecutive runs of at most ``batch_size`` cases (in the grid's order, so a batch
-    mostly shares one design's plant and one subject's motion)."""
-    return [list(cases[start:start + batch_size])
-            for start in range(0, len(cases), max(1, batch_size))]
+    """Batches of at most ``batch_size`` cases that keep a subject's group together
+    when it fits (so a worker searches a tuned centre once and builds a motion once),
+    the costliest first (so the last tasks are short and the workers finish together).
+    Which batch a case lands in never changes its row."""
+    size = max(1, batch_size)
+    groups, out, current = [], [], []
+    for case in cases:
+        if groups and group_key(groups[-1][-1]) == group_key(case):
+            groups[-1].append(case)
+        else:
+            groups.append([case])
+    for group in groups:
+        if len(group) > size:
+            if current:
+                out.append(current)
+                current = []
+            out += [group[start:start + size] for start in range(0, len(group), size)]
+        elif len(current) + len(group) > size:
+            out.append(current)
+            current = list(group)
+        else:
+            current += group
+    if current:
+        out.append(current)
+    return sorted(out, key=lambda batch: -batch_cost(batch))
 
 
 def automatic_batch_size(n_cases, workers):
