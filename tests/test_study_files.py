@@ -495,3 +495,23 @@ d2_offset_sd_mm = 0.0
             assert row["error"] == ""
             for metric in ("hand_force_peak_n", "hand_shear_peak_kpa", "hand_disp_rms_mm"):
                 assert row[metric] == pytest.approx(single.metrics[metric], rel=1e-12)
+
+
+def test_batches_cover_every_case_once_and_keep_small_groups_whole():
+    """Batching only changes where a case runs: every case once, at most batch_size
+    per batch, a subject's group (design x models x trajectory x subject) not split when
+    it fits, and fixed_axis_tuned's batches (a centre search each) submitted first."""
+    import tomllib
+    from misalign.cases import batches, grid_cases, group_key
+    from misalign.study_file import parse_study
+    study = parse_study(tomllib.loads(SMALL), Path("x.toml"))
+    cases = grid_cases(study)
+    for size in (1, 3, 4, 5, 100):
+        out = batches(cases, size)
+        flat = [case.case_id for batch in out for case in batch]
+        assert sorted(flat) == [case.case_id for case in cases]
+        assert all(1 <= len(batch) <= size for batch in out)
+        if size >= 4:       # passive_slider's groups: 2 stiffnesses x 2 frictions
+            keys = [{group_key(case) for case in batch} for batch in out]
+            assert all(sum(key in k for k in keys) == 1 for key in set().union(*keys))
+    assert {case.design for case in batches(cases, 4)[0]} == {"fixed_axis_tuned"}
