@@ -74,7 +74,7 @@ def stages(path: Path, out: Path):
     run = run_case(settings, design_by_name("fixed_axis"), trajectory)
     timings["evaluate"] = time.perf_counter() - start
     columns = recording_columns(timeseries_columns(run.motion, run.loads, run.settings,
-                                                   run.exo_centre_mm), run.trajectory)
+                                                   run.case.centre_offset_mm), run.trajectory)
     for stage, write in (("write csv", lambda: write_csv(out / "t.csv", columns)),
                          ("write parquet", lambda: write_parquet(out / "t.parquet", columns)),
                          ("plot", lambda: _plot(out / "p.png", columns, "bench"))):

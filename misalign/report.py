@@ -20,6 +20,13 @@ from misalign.metrics import cuff_pressure_kpa, cuff_shear_kpa, joint_units
 AXES = ("axial", "normal", "lateral")
 
 
+def _per_sample(values, n, name):
+    values = np.asarray(values, dtype=float)
+    if values.shape != (n,):
+        raise ValueError(f"{name}: expected one value per sample ({n}), got shape {values.shape}")
+    return values
+
+
 def timeseries_columns(motion, loads, settings, centre_offset_mm):
     """Ordered mapping column name -> (N,) array, units in the names.
     ``centre_offset_mm``: the human model's centre minus the exo's along X0."""
@@ -31,7 +38,8 @@ def timeseries_columns(motion, loads, settings, centre_offset_mm):
         # 1 where the d2 model was evaluated outside its domain (clamped or extrapolated).
         "d2_outside_domain": (np.zeros(len(motion.time_s)) if motion.d2_outside_domain is None
                               else motion.d2_outside_domain.astype(float)),
-        "centre_offset_mm": np.asarray(centre_offset_mm, dtype=float),
+        "centre_offset_mm": _per_sample(centre_offset_mm, len(motion.time_s),
+                                        "centre_offset_mm"),
     }
     for strap_name, strap_loads, strap in (("hand", loads.hand, settings.hand_strap),
                                            ("forearm", loads.forearm, settings.forearm_strap)):
