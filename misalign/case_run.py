@@ -207,8 +207,15 @@ def case_row(context: StudyContext, case: CaseSpec) -> dict:
                 row[key] = value
             elif isinstance(value, (int, float, np.floating, np.integer)):
                 row[key] = float(value)
-    row.update({f"version_{name}": version for name, version in context.versions.items()})
+    # The versions of the process that computed the row (a remote worker's own).
+    row.update({f"version_{name}": version for name, version in worker_versions().items()})
     return row
+
+
+@functools.lru_cache(maxsize=1)
+def worker_versions():
+    from misalign.runner import versions
+    return versions()
 
 
 def evaluate_batch(context: StudyContext, cases) -> list:
