@@ -145,7 +145,12 @@ class Cluster:
                    for index, batch in enumerate(batches)]
         try:
             for future in as_completed(futures, loop=self.client.loop):
-                rows = future.result()
+                try:
+                    rows = future.result()
+                except ImportError as error:
+                    raise ClusterError(f"a worker of {self.scheduler or 'the local cluster'} "
+                                       f"cannot run misalign ({error}); install misalign "
+                                       "where the workers run") from None
                 on_batch(rows)
                 if progress is not None:
                     progress.update(len(rows))
