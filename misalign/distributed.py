@@ -10,6 +10,13 @@ shared context once (scattered to every worker), submits one task per batch of c
 and hands each batch's rows to a callback as it finishes (``as_completed``), printing
 cases done / total, the rate and an ETA on stderr. Results never depend on which
 worker ran what: rows are sorted by case id when the table is written.
+
+The local cluster's workers are spawned: each re-imports the parent's main module (as
+``__mp_main__``) before its Dask worker starts. With numba imported there, every case
+ran about 2.2x slower on 2 workers (measured, cause inside numba/distributed not
+found), so the ``misalign.study`` command imports the library lazily; a script that
+runs a study file should keep its misalign imports under ``if __name__ == "__main__":``
+too (README).
 """
 
 from __future__ import annotations

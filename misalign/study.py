@@ -42,7 +42,6 @@ from pathlib import Path
 from misalign.cli import (OneLineErrorParser, add_server_arguments, add_study_arguments,
                           check_frame_time, check_port_number, design_list, interruptible,
                           one_line, reporter, settings_from_arguments)
-from misalign.runner import INPUT_ERRORS, format_metrics, run_study, write_study
 
 
 def build_argument_parser():
@@ -107,6 +106,9 @@ def _main(parser, arguments):
             return 2
         from misalign.study_command import run_study_file
         return run_study_file(parser.prog, arguments)
+    # The library (hence numba) is imported only here: a study file's client must not
+    # hold numba before its cluster starts (misalign.study_command).
+    from misalign.runner import INPUT_ERRORS, format_metrics, run_study, write_study
     notice = reporter(parser.prog)
     if arguments.design == "list":
         print(design_list())

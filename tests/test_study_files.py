@@ -515,3 +515,18 @@ def test_batches_cover_every_case_once_and_keep_small_groups_whole():
             keys = [{group_key(case) for case in batch} for batch in out]
             assert all(sum(key in k for k in keys) == 1 for key in set().union(*keys))
     assert {case.design for case in batches(cases, 4)[0]} == {"fixed_axis_tuned"}
+
+
+def test_the_study_command_module_does_not_import_numba():
+    """A local cluster's workers are spawned processes that re-import the command's
+    module (``python -m misalign.study`` is their ``__mp_main__``). With numba imported
+    there, before the Dask worker starts, every case ran about 2.2x slower (1250 cases
+    on 2 workers: 15.8 s against 7.1 s): the command imports the library only when a
+    single study runs."""
+    import subprocess
+    import sys
+    code = ("import sys, misalign.study; "
+            "print(sorted(m for m in ('numba', 'pydrake') if m in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True)
+    assert result.stdout.strip() == "[]", result.stdout
