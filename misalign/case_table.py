@@ -23,7 +23,7 @@ import io
 import json
 from pathlib import Path
 
-from misalign.files import atomic_output, atomic_write_text
+from misalign.files import atomic_output, atomic_write_text, csv_cell
 from misalign.report import OUTPUT_MARKER, OutputError
 
 JOURNAL = "journal"
@@ -138,21 +138,13 @@ def arrow_table(rows):
     return pa.table(arrays, names=names)
 
 
-def _cell(value):
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
 def csv_text(rows) -> str:
     names = columns_of(rows)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(names)
     for row in rows:
-        writer.writerow([_cell(row.get(name)) for name in names])
+        writer.writerow([csv_cell(row.get(name)) for name in names])
     return buffer.getvalue()
 
 

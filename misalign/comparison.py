@@ -20,6 +20,7 @@ import json
 
 import numpy as np
 
+from misalign.files import csv_cell
 from misalign.report import replace_directory
 from misalign.runner import fill_case_directory, summary_of, versions
 
@@ -53,17 +54,9 @@ def table_rows(runs):
     return columns, rows
 
 
-def _cell(value):
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
 def comparison_csv(runs) -> str:
     columns, rows = table_rows(runs)
-    lines = [",".join(columns)] + [",".join(_cell(v) for v in row) for row in rows]
+    lines = [",".join(columns)] + [",".join(csv_cell(v) for v in row) for row in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -169,7 +162,7 @@ def report_html(runs, png: bytes) -> str:
     columns, rows = table_rows(runs)
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
     body = "".join("<tr>" + "".join(
-        f"<td>{html.escape(f'{v:.4g}' if isinstance(v, float) else _cell(v))}</td>"
+        f"<td>{html.escape(f'{v:.4g}' if isinstance(v, float) else csv_cell(v))}</td>"
         for v in row) + "</tr>" for row in rows)
     settings = json.dumps(runs[0].settings.to_dict(), indent=2)
     designs = "".join(

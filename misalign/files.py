@@ -80,3 +80,13 @@ def _flush_to_disk(path: Path) -> None:
         os.fsync(descriptor)
     finally:
         os.close(descriptor)
+
+
+def csv_cell(value) -> str:
+    """A table cell as CSV text: blank for None, floats by repr (they read back bit for
+    bit), everything else by str."""
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)

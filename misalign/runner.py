@@ -81,27 +81,27 @@ def versions():
     return found
 
 
+def _selected(selection: str, registry, kind):
+    """Names of ``registry`` from "all", a name, or a comma list (order kept, no
+    repeats); StudyError naming the unknown ones."""
+    names = list(registry) if selection.strip() == "all" else [
+        name.strip() for name in selection.split(",") if name.strip()]
+    unknown = [name for name in names if name not in registry]
+    if unknown or not names:
+        raise StudyError(f"unknown {kind} {', '.join(unknown) or repr(selection)} "
+                         f"(known: {', '.join(registry)}, or all)")
+    return list(dict.fromkeys(names))
+
+
 def selected_designs(selection: str):
     """Design names from "all", a name, or a comma list (order kept, no repeats)."""
-    names = list(DESIGNS) if selection.strip() == "all" else [
-        name.strip() for name in selection.split(",") if name.strip()]
-    unknown = [name for name in names if name not in DESIGNS]
-    if unknown or not names:
-        raise StudyError(f"unknown design {', '.join(unknown) or repr(selection)} "
-                         f"(known: {', '.join(DESIGNS)}, or all)")
-    return list(dict.fromkeys(names))
+    return _selected(selection, DESIGNS, "design")
 
 
 def selected_humans(selection: str):
     """Human model names from "all", a name, or a comma list (order kept, no repeats)."""
     from misalign.humans import HUMANS
-    names = list(HUMANS) if selection.strip() == "all" else [
-        name.strip() for name in selection.split(",") if name.strip()]
-    unknown = [name for name in names if name not in HUMANS]
-    if unknown or not names:
-        raise StudyError(f"unknown human model {', '.join(unknown) or repr(selection)} "
-                         f"(known: {', '.join(HUMANS)}, or all)")
-    return list(dict.fromkeys(names))
+    return _selected(selection, HUMANS, "human model")
 
 
 def selected_d2_models(selection: str):
