@@ -59,7 +59,8 @@ def stages(path: Path, out: Path):
     """Seconds of each stage of the long study, in one process (imports excluded)."""
     import dataclasses
     from misalign.designs import design_by_name
-    from misalign.report import _plot, timeseries_columns, write_csv, write_parquet
+    from misalign.report import timeseries_columns, write_csv, write_parquet
+    from misalign.strap_plot import plot_strap_loads
     from misalign.runner import load_study_trajectory, run_case
     from misalign.segments import recording_columns
     from misalign.settings import StudySettings
@@ -77,7 +78,7 @@ def stages(path: Path, out: Path):
                                                    run.case.centre_offset_mm), run.trajectory)
     for stage, write in (("write csv", lambda: write_csv(out / "t.csv", columns)),
                          ("write parquet", lambda: write_parquet(out / "t.parquet", columns)),
-                         ("plot", lambda: _plot(out / "p.png", columns, "bench"))):
+                         ("plot", lambda: plot_strap_loads(out / "p.png", columns, "bench"))):
         start = time.perf_counter()
         write()
         timings[stage] = time.perf_counter() - start

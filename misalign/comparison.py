@@ -114,7 +114,7 @@ def plot_png(runs) -> bytes:
         axes.set_xticks(x, labels, rotation=25, ha="right", fontsize="small")
         axes.set_title(title)
         axes.legend(fontsize="small")
-    from misalign.report import decimated_for_plot  # peaks kept, cost bounded
+    from misalign.strap_plot import decimated_for_plot  # peaks kept, cost bounded
     for run, label in zip(order, labels):
         time_axes.plot(*decimated_for_plot(run.motion.time_s,
                                            np.linalg.norm(run.loads.hand.force_n, axis=1)),

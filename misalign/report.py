@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from misalign.metrics import cuff_pressure_kpa, cuff_shear_kpa, joint_units
+from misalign.strap_plot import AXES, plot_strap_loads
 
-AXES = ("axial", "normal", "lateral")
 
 
 def _per_sample(values, n, name):
@@ -128,89 +128,32 @@ def write_motion_mot(path, columns, title):
                                                        quoting_style="none"))
 
 
-# A plot line needs about two points per pixel across the figure (990 at 9 in and
-# 110 dpi): longer series are drawn as the minimum and maximum of each of this many
-# buckets, which keeps every peak visible and the plot's cost independent of length.
-PLOT_BUCKETS = 1000
-
-
-def decimated_for_plot(time_s, values, buckets=PLOT_BUCKETS):
-    """(time_s, values) with at most about 2 * ``buckets`` points: each bucket's minimum
-    and maximum in time order (the series itself when it is short enough), so every
-    peak survives."""
-    time_s, values = np.asarray(time_s), np.asarray(values)
-    if len(time_s) <= 2 * buckets:
-        return time_s, values
-    size = -(-len(values) // buckets)  # samples per bucket, the last one shorter
-    whole = len(values) // size * size
-    blocks = values[:whole].reshape(-1, size)
-    starts = np.arange(0, whole, size)
-    lows = [starts + blocks.argmin(axis=1)]
-    highs = [starts + blocks.argmax(axis=1)]
-    if whole < len(values):
-        lows.append([whole + int(np.argmin(values[whole:]))])
-        highs.append([whole + int(np.argmax(values[whole:]))])
-    low, high = np.concatenate(lows), np.concatenate(highs)
-    index = np.column_stack([np.minimum(low, high), np.maximum(low, high)]).ravel()
-    return time_s[index], values[index]
-
-
-def _plot(path, columns, title):
-    # The object-oriented API without pyplot: pyplot's import and its figure manager
-    # cost a study about 0.2 s, and a fixed layout saves tight_layout's text measuring.
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    figure = Figure(figsize=(9, 8))
-    FigureCanvasAgg(figure)
-    top, middle, bottom = figure.subplots(3, 1, sharex=True)
-    t = columns["time_s"]
-
-    def line(axes, name, *style, **options):
-        axes.plot(*decimated_for_plot(t, columns[name]), *style, **options)
-
-    line(top, "fe_deg", label="FE (flexion +)")
-    line(top, "rud_deg", label="RUD (ulnar +)")
-    top.set_ylabel("wrist angle (deg)")
-    top.legend(loc="upper right")
-    for axis in AXES:
-        line(middle, f"hand_disp_{axis}_mm", label=f"hand {axis}")
-    line(middle, "hand_disp_mm", "k", label="hand |disp|")
-    if np.any(columns["forearm_disp_mm"]):
-        line(middle, "forearm_disp_mm", "k--", label="forearm |disp|")
-    middle.set_ylabel("strap displacement (mm)")
-    middle.legend(loc="upper right", fontsize="small")
-    for axis in AXES:
-        line(bottom, f"hand_force_{axis}_n", label=f"hand {axis}")
-    line(bottom, "hand_force_n", "k", label="hand |force|")
-    bottom.set_ylabel("strap force on hand (N)")
-    bottom.set_xlabel("time (s)")
-    bottom.legend(loc="upper right", fontsize="small")
-    top.set_title(title)
-    figure.subplots_adjust(left=0.08, right=0.98, top=0.96, bottom=0.06, hspace=0.08)
-    # No software/date metadata keeps the PNG byte-identical across runs; the lightest
-    # zlib level encodes ~4x faster than the default for a slightly larger file.
-    figure.savefig(path, dpi=110, metadata={"Software": None},
-                   pil_kwargs={"compress_level": 1})
-
-
 def write_json(path, value):
     with open(path, "w") as stream:
         json.dump(value, stream, indent=2, sort_keys=False, allow_nan=False)
         stream.write("\n")
 
 
-def write_case_files(directory, *, columns, summary, plot_title, timeseries_format="csv"):
+def write_case_files(directory, *, columns, summary, plot_title, timeseries_format="csv",
+                     plotter=None):
     """timeseries.csv (or .parquet), summary.json, motion.mot and strap_loads.png into an
-    existing directory."""
+    existing directory. ``plotter(path, columns, title)`` draws the plot (default
+    ``misalign.strap_plot.plot_strap_loads``, in this process; the study command passes
+    a ``misalign.plot_process.PlotProcess`` started at launch)."""
     directory = Path(directory)
+    png = directory / "strap_loads.png"
+    # A plot process draws while the other files are written (misalign.plot_process).
+    finish_plot = plotter.start(png, columns, plot_title) if hasattr(plotter, "start") else None
     if timeseries_format == "parquet":
         write_parquet(directory / "timeseries.parquet", columns)
     else:
         write_csv(directory / "timeseries.csv", columns)
     write_motion_mot(directory / "motion.mot", columns, plot_title)
     write_json(directory / "summary.json", summary)
-    _plot(directory / "strap_loads.png", columns, plot_title)
+    if finish_plot is not None:
+        finish_plot()
+    else:
+        (plotter or plot_strap_loads)(png, columns, plot_title)
 
 
 # Marks a directory as one misalign wrote, so a rerun may replace it whole.

@@ -369,20 +369,22 @@ def plot_title(run: StudyRun) -> str:
             f"{run.level}; human {run.human_name}, d2 model {run.d2_model_name}")
 
 
-def fill_case_directory(run: StudyRun, directory):
+def fill_case_directory(run: StudyRun, directory, plotter=None):
     from misalign.report import timeseries_columns, write_case_files
     columns = recording_columns(
         timeseries_columns(run.motion, run.loads, run.settings, run.case.centre_offset_mm),
         run.trajectory)
     write_case_files(directory, columns=columns, summary=summary_of(run),
                      plot_title=plot_title(run),
-                     timeseries_format=run.settings.timeseries_format)
+                     timeseries_format=run.settings.timeseries_format, plotter=plotter)
 
 
-def write_study(run: StudyRun, out_dir) -> Path:
-    """One case's files, atomically, into out_dir."""
+def write_study(run: StudyRun, out_dir, plotter=None) -> Path:
+    """One case's files, atomically, into out_dir (``plotter``: see
+    ``misalign.report.write_case_files``)."""
     from misalign.report import replace_directory
-    return replace_directory(out_dir, lambda staging: fill_case_directory(run, staging))
+    return replace_directory(out_dir, lambda staging: fill_case_directory(
+        run, staging, plotter=plotter))
 
 
 def format_metrics(run: StudyRun) -> str:

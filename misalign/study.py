@@ -36,6 +36,7 @@ Example:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -106,6 +107,32 @@ def _main(parser, arguments):
             return 2
         from misalign.study_command import run_study_file
         return run_study_file(parser.prog, arguments)
+    plotter = None
+    if _one_case_asked(arguments) and os.environ.get(PLOT_PROCESS_VARIABLE, "1") != "0":
+        # The plot's matplotlib loads on the second core while the study runs.
+        from misalign.plot_process import PlotProcess
+        plotter = PlotProcess()
+    try:
+        return _study(parser, arguments, plotter)
+    finally:
+        if plotter is not None:
+            plotter.close()
+
+
+# Set to 0 to draw the plot in this process (the tests do, but for the helper's own).
+PLOT_PROCESS_VARIABLE = "MISALIGN_PLOT_PROCESS"
+
+
+def _one_case_asked(arguments) -> bool:
+    """Whether the flags ask for one case (one design, human and d2 model)."""
+    def single(value):
+        return value is not None and "," not in value and value.strip() not in ("all", "list")
+    return (single(arguments.design) and arguments.config is None
+            and (arguments.human is None or single(arguments.human))
+            and (arguments.d2_model is None or single(arguments.d2_model)))
+
+
+def _study(parser, arguments, plotter):
     # The library (hence numba) is imported only here: a study file's client must not
     # hold numba before its cluster starts (misalign.study_command).
     from misalign.runner import INPUT_ERRORS, format_metrics, run_study, write_study
@@ -139,7 +166,7 @@ def _main(parser, arguments):
         return 2
     out_dir = Path(arguments.out) if arguments.out else default_out_dir(settings, runs)
     if len(runs) == 1:
-        write_study(runs[0], out_dir)
+        write_study(runs[0], out_dir, plotter=plotter)
         print(format_metrics(runs[0]))
         print(f"wrote {out_dir / ('timeseries.' + settings.timeseries_format)}, summary.json, "
               "motion.mot, strap_loads.png")

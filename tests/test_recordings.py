@@ -512,7 +512,7 @@ def test_the_dynamic_level_restarts_at_each_segment(tmp_path):
        buckets=st.integers(min_value=1, max_value=50))
 @settings(max_examples=60, deadline=None)
 def test_plot_decimation_keeps_every_extreme_in_time_order(values, buckets):
-    from misalign.report import decimated_for_plot
+    from misalign.strap_plot import decimated_for_plot
     values = np.array(values)
     time_s = np.arange(values.size) / 100.0
     kept_t, kept_v = decimated_for_plot(time_s, values, buckets=buckets)
