@@ -392,8 +392,13 @@ def test_the_columnar_reader_gives_the_careful_readers_numbers_bit_for_bit(
              for k in range(len(cells))]
     path = write_rows(tmp_path / "plain.csv", ["time_s", "rud_deg", "fe_rad", "d2_mm"],
                       [(t, *row) for t, row in zip(times, cells)])
-    fast = read_recording(path, "plain.csv", columns=None, a4_mm=None, sensor_origin_mm=None,
-                          report_note=lambda note: None)
+    import misalign.trajectory.reading as reading
+    threshold, reading.COLUMNAR_MIN_BYTES = reading.COLUMNAR_MIN_BYTES, 0  # any size
+    try:
+        fast = read_recording(path, "plain.csv", columns=None, a4_mm=None,
+                              sensor_origin_mm=None, report_note=lambda note: None)
+    finally:
+        reading.COLUMNAR_MIN_BYTES = threshold
     assert isinstance(fast.line_numbers, range)  # it did take the columnar path
     header, rows, _ = _read_rows(path, "plain.csv")
     careful = _recorded_series("plain.csv", header, CarefulColumns("plain.csv", rows),
@@ -582,3 +587,23 @@ def test_per_sample_drive_law_inputs_are_cut_to_each_segment(tmp_path):
     # Zero up to the rounding of mm -> m -> N (a slide one segment off would leave the
     # centre's whole travel, about 0.5 mm: ~1 N).
     assert summary["metrics"]["hand_force_peak_n"] < 1e-9
+
+
+def test_the_reader_is_chosen_by_size(tmp_path):
+    """Below COLUMNAR_MIN_BYTES the careful reader (faster than importing pyarrow: the
+    shipped trial reads in ~20 ms); from it on the columnar one. Same numbers either way
+    (the property above)."""
+    from misalign.trajectory.reading import COLUMNAR_MIN_BYTES
+    small = write_rows(tmp_path / "small.csv", ["time_s", "rud_deg", "fe_deg"],
+                       motion_rows(0.0, 3.0))
+    rows = motion_rows(0.0, 1.0)
+    big_rows = [(f"{k * 0.001:.3f}", rud, fe) for k, (_, rud, fe) in
+                enumerate(rows * (COLUMNAR_MIN_BYTES // (len(rows) * 20) + 2))]
+    big = write_rows(tmp_path / "big.csv", ["time_s", "rud_deg", "fe_deg"], big_rows)
+    assert big.stat().st_size >= COLUMNAR_MIN_BYTES > small.stat().st_size
+
+    def read(path):
+        return read_recording(path, path.name, columns=None, a4_mm=None,
+                              sensor_origin_mm=None, report_note=lambda note: None)
+    assert not isinstance(read(small).line_numbers, range)
+    assert isinstance(read(big).line_numbers, range)
