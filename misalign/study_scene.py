@@ -191,7 +191,9 @@ class StudyScene:
             frame.wxyz = wxyz
             frame.position = position
         human, exo = state["human_centre"], state["exo_centre"]
-        parts = [] if self.compact else [f"d2 {state['d2_mm']:.1f} mm"]
+        # The paper's chain names its centre d2; other human models have a centre path.
+        name = "d2" if self.run.human_name == "yu_xu" else "centre"
+        parts = [] if self.compact else [f"{name} {1e3 * human[0]:.1f} mm"]
         if exo is not None:
             self.exo_centre.position = exo
             drawn_tip = exo + MISALIGNMENT_DRAWN_SCALE * (human - exo)
