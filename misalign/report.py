@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from misalign.metrics import cuff_pressure_kpa, cuff_shear_kpa, joint_units
-from misalign.strap_plot import AXES, plot_strap_loads
+from misalign.strap_plot import AXES, PlotHere
 
 
 
@@ -137,23 +137,21 @@ def write_json(path, value):
 def write_case_files(directory, *, columns, summary, plot_title, timeseries_format="csv",
                      plotter=None):
     """timeseries.csv (or .parquet), summary.json, motion.mot and strap_loads.png into an
-    existing directory. ``plotter(path, columns, title)`` draws the plot (default
-    ``misalign.strap_plot.plot_strap_loads``, in this process; the study command passes
-    a ``misalign.plot_process.PlotProcess`` started at launch)."""
+    existing directory. ``plotter.start(path, columns, title)`` begins the plot and
+    returns the call that finishes it (default ``misalign.strap_plot.PlotHere``, in this
+    process; the study command passes a ``misalign.plot_process.PlotProcess`` started at
+    launch, which draws while the other files are written)."""
     directory = Path(directory)
     png = directory / "strap_loads.png"
     # A plot process draws while the other files are written (misalign.plot_process).
-    finish_plot = plotter.start(png, columns, plot_title) if hasattr(plotter, "start") else None
+    finish_plot = (plotter or PlotHere()).start(png, columns, plot_title)
     if timeseries_format == "parquet":
         write_parquet(directory / "timeseries.parquet", columns)
     else:
         write_csv(directory / "timeseries.csv", columns)
     write_motion_mot(directory / "motion.mot", columns, plot_title)
     write_json(directory / "summary.json", summary)
-    if finish_plot is not None:
-        finish_plot()
-    else:
-        (plotter or plot_strap_loads)(png, columns, plot_title)
+    finish_plot()
 
 
 # Marks a directory as one misalign wrote, so a rerun may replace it whole.

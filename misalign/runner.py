@@ -340,8 +340,7 @@ def summary_of(run: StudyRun) -> dict:
         "level": run.level,
         "human_model": run.human_name,
         "human_model_summary": case.human_model.summary,
-        "human_model_facts": case.human_model.facts(
-            run.motion, neutral_centre_mm=case.neutral_centre_mm),
+        "human_model_facts": case.human_model.facts(case.human_centre_mm),
         "d2_model": run.d2_model_name,
         "d2_source": run.motion.d2_source,
         "d2_model_facts": run.d2_facts,

@@ -55,6 +55,15 @@ def plot_strap_loads(path, columns, title):
     draw_strap_loads(path, plotted_series(columns), title)
 
 
+class PlotHere:
+    """The plotter that draws in this process (``misalign.plot_process.PlotProcess`` is
+    the other): ``start`` returns ``finish()``, which draws."""
+
+    @staticmethod
+    def start(path, columns, title):
+        return lambda: plot_strap_loads(path, columns, title)
+
+
 def draw_strap_loads(path, series, title):
     """strap_loads.png from ``plotted_series``."""
     # The object-oriented API without pyplot: pyplot's import and its figure manager

@@ -7,10 +7,10 @@ A human model subclasses ``HumanModel`` and declares:
 * ``joint_law``: those joints' positions and rates (SI: m, rad) over a ``WristMotion``;
 * ``centre_path_mm``: where its rotation centre is in {0} at each sample (mm), the
   point the exo's fixed centre is misaligned from;
-* ``place_hand``: where its hand body's origin is in {0} at neutral, so that the
-  engine puts the hand cuff and the fingertip where the paper's chain has them at
-  neutral (a4 and the hand cuff measured from the neutral centre along X0), and any
-  geometry of its own (``configure_context``).
+* ``hand_origin_at_neutral_mm``: where its hand body's origin is in {0} at neutral, so
+  that ``configure_context`` puts the hand cuff and the fingertip where the paper's
+  chain has them at neutral (a4 and the hand cuff measured from the neutral centre
+  along X0); ``place_joints`` writes any joint geometry of its own.
 
 The frame contract every human SDF meets: a ``forearm`` body (welded to the world: the
 world frame *is* the paper's {0}), a ``hand`` body, and frames ``forearm_cuff``,
@@ -65,8 +65,10 @@ class HumanModel:
     def place_joints(self, plant, model_instance, context, *, neutral_centre_mm):
         """Joint frames that depend on the study (none by default)."""
 
-    def facts(self, motion, *, neutral_centre_mm) -> dict:
-        """Scalars for summary.json: how far the model's centre travels."""
-        path = self.centre_path_mm(motion, neutral_centre_mm=neutral_centre_mm)
+    @staticmethod
+    def facts(path_mm) -> dict:
+        """Scalars for summary.json: how far the centre path (``centre_path_mm``)
+        travels."""
+        path = np.asarray(path_mm, dtype=float)
         return {"centre_travel_x_mm": float(np.ptp(path[:, 0])),
                 "centre_travel_mm": float(np.max(np.linalg.norm(path - path[:1], axis=1)))}
