@@ -13,6 +13,11 @@ degrees, as a motion-capture export writes them) in a temporary directory, then 
 Machines here are noisy (other jobs share the cores): each command runs ``--repeats``
 times and the best is compared, so ratios are what to read.
 
+misalign's bytecode is compiled first (``compileall``), as installing a wheel does: this
+machine sets PYTHONDONTWRITEBYTECODE=1, under which an editable install would otherwise
+compile its ~60 modules from source on every run (about 0.1 s), a cost of this set-up
+and not of the program (pydrake's own modules, the baseline, are compiled at install).
+
 Run: python bench/bench_recordings.py [--repeats 3]
 """
 
@@ -91,6 +96,9 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3)
     arguments = parser.parse_args(argv)
     python = sys.executable
+    import misalign
+    subprocess.run([python, "-m", "compileall", "-q", str(Path(misalign.__file__).parent)],
+                   check=True, stdout=subprocess.DEVNULL)
     with tempfile.TemporaryDirectory(prefix="misalign-bench-") as directory:
         directory = Path(directory)
         long_path = directory / "long.csv"

@@ -85,14 +85,11 @@ def main() -> int:
     one payload read from stdin and answer ``ok`` on stdout."""
     import io
 
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from misalign.strap_plot import draw_strap_loads, placeholder_series
 
-    from misalign.strap_plot import draw_strap_loads
-    warm = Figure(figsize=(1, 1))
-    FigureCanvasAgg(warm)
-    warm.text(0.5, 0.5, "warm")
-    warm.savefig(io.BytesIO(), format="png")
+    # The whole figure once, on placeholder data, while the study runs: the first draw
+    # pays for fonts, tick and legend machinery (about twice a later draw's cost).
+    draw_strap_loads(io.BytesIO(), placeholder_series(), "warm")
     try:
         path, series, title = pickle.load(sys.stdin.buffer)
     except (EOFError, pickle.UnpicklingError):

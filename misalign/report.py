@@ -86,17 +86,49 @@ def _arrow_table(columns):
     return pyarrow.Table.from_arrays(arrays, names=list(columns))
 
 
-def write_csv(path, columns):
-    """The columns as CSV through pyarrow's columnar writer: every number the shortest
-    text that reads back to the same double (nothing rounded away, the same run gives
-    the same bytes), about 20x faster than formatting row by row in Python."""
+# Rows per block of the delimited writers: large enough that pyarrow's per-call cost is
+# negligible, small enough that the blocks in flight hold a few MB each.
+ROWS_PER_BLOCK = 65_536
+
+
+def write_delimited(stream, columns, *, delimiter=","):
+    """The columns' rows as delimited text (no header) through pyarrow's columnar writer:
+    every number the shortest text that reads back to the same double (nothing rounded
+    away, the same run gives the same bytes). A long table is formatted in blocks of
+    ``ROWS_PER_BLOCK`` rows on every core (pyarrow releases the GIL; the writer itself is
+    single-threaded) and the blocks are written in order: the same bytes as one call,
+    about 1.9x faster on 2 cores for a 3,600 s recording."""
+    import io
+
     import pyarrow.csv
+    table = _arrow_table(columns)
+    options = pyarrow.csv.WriteOptions(include_header=False, delimiter=delimiter,
+                                       quoting_style="none")
+
+    def formatted(start):
+        block = io.BytesIO()
+        pyarrow.csv.write_csv(table.slice(start, ROWS_PER_BLOCK), block, options)
+        return block.getvalue()
+
+    starts = range(0, table.num_rows, ROWS_PER_BLOCK)
+    workers = min(len(starts), len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                  else (os.cpu_count() or 1))
+    if workers <= 1:
+        pyarrow.csv.write_csv(table, stream, options)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for block in pool.map(formatted, starts):
+            stream.write(block)
+
+
+def write_csv(path, columns):
+    """The columns as CSV (``write_delimited``), about 20x faster than formatting row by
+    row in Python."""
     with open(path, "wb") as stream:
         # The header unquoted, as before (pyarrow quotes header names).
         stream.write((",".join(columns) + "\n").encode())
-        pyarrow.csv.write_csv(_arrow_table(columns), stream,
-                              pyarrow.csv.WriteOptions(include_header=False,
-                                                       quoting_style="none"))
+        write_delimited(stream, columns)
 
 
 def write_parquet(path, columns):
@@ -113,7 +145,6 @@ def write_motion_mot(path, columns, title):
     a strapped base's rotation), so
     a study opens in OpenSim's GUI beside the model. Values as the shortest round-trip
     text of the doubles."""
-    import pyarrow.csv
     from misalign.trajectory.opensim import mot_header
     selected = {"time": columns["time_s"], "flexion": columns["fe_deg"],
                 "deviation": columns["rud_deg"]}
@@ -123,9 +154,7 @@ def write_motion_mot(path, columns, title):
     with open(path, "wb") as stream:
         stream.write(mot_header(title, rows=len(columns["time_s"]), labels=list(selected),
                                 in_degrees=True).encode())
-        pyarrow.csv.write_csv(_arrow_table(selected), stream,
-                              pyarrow.csv.WriteOptions(include_header=False, delimiter="\t",
-                                                       quoting_style="none"))
+        write_delimited(stream, selected, delimiter="\t")
 
 
 def write_json(path, value):

@@ -49,6 +49,13 @@ def plotted_series(columns) -> dict:
     return {name: decimated_for_plot(t, columns[name]) for name in PLOTTED}
 
 
+def placeholder_series() -> dict:
+    """A ``plotted_series`` of the same shape as a real one (a forearm line included),
+    for drawing the figure once before the study's data exist."""
+    time_s = np.linspace(0.0, 40.0, 2 * PLOT_BUCKETS)
+    return {name: (time_s, np.sin(time_s + k)) for k, name in enumerate(PLOTTED)}
+
+
 def plot_strap_loads(path, columns, title):
     """strap_loads.png: the wrist angles, the hand strap's displacement and its force
     over time (series decimated to ``PLOT_BUCKETS`` min/max pairs)."""

@@ -5,6 +5,7 @@ and rebuilding a model from its ``to_dict()`` or from a fit JSON written by
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -51,6 +52,19 @@ def d2_model_from_dict(data):
     raise ValueError(f"unknown d2 model type {kind!r}")
 
 
+@functools.cache
+def _registered_model(name):
+    """One instance per registry name and process: the models are immutable (read-only
+    coefficients) and a rational law's domain of validity, built on first use from a
+    grid (about 70 ms), is then built once, not once per case."""
+    return {
+        "published-extension-positive": RationalD2.published_extension_positive,
+        "published-as-printed": RationalD2.published,
+        "fixed-centre": lambda: ConstantD2(PUBLISHED_NEUTRAL_D2_MM, name="fixed-centre"),
+        "two-row": TwoRowD2,
+    }[name]()
+
+
 # A fit JSON is a few kB; anything far larger is not one (and is not parsed).
 MAX_MODEL_FILE_BYTES = 10_000_000
 
@@ -65,12 +79,7 @@ def _sign(value):
 def d2_model_by_name(name_or_path):
     """A registry name from ``D2_MODEL_NAMES`` or the path of a fit JSON."""
     if isinstance(name_or_path, str) and name_or_path in D2_MODEL_NAMES:
-        return {
-            "published-extension-positive": RationalD2.published_extension_positive,
-            "published-as-printed": RationalD2.published,
-            "fixed-centre": lambda: ConstantD2(PUBLISHED_NEUTRAL_D2_MM, name="fixed-centre"),
-            "two-row": TwoRowD2,
-        }[name_or_path]()
+        return _registered_model(name_or_path)
     path = Path(name_or_path)
     if not path.is_file():
         raise ValueError(f"unknown d2 model {str(name_or_path)!r}: not one of "
