@@ -114,6 +114,12 @@ def test_registry_and_json_round_trip(name, tmp_path):
     path = tmp_path / "model.json"
     path.write_text(json.dumps({"model": model.to_dict()}))
     np.testing.assert_array_equal(d2_model_by_name(str(path))(rud, fe), model(rud, fe))
+    # One shared instance per name and process (its domain is built once), so it must
+    # not be changeable through what it hands out.
+    assert d2_model_by_name(name) is model
+    coefficients = getattr(model, "coefficients", None)
+    if isinstance(coefficients, np.ndarray):
+        assert not coefficients.flags.writeable
 
 
 def test_registry_errors_are_one_line_value_errors(tmp_path):

@@ -497,6 +497,39 @@ def test_the_studys_motion_mot_opens_as_a_trajectory(split_study):
     np.testing.assert_allclose(reloaded.fe_deg, columns["fe_deg"], rtol=0, atol=1e-13)
 
 
+finite_doubles = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@given(rows=st.integers(min_value=1, max_value=60), block=st.integers(min_value=1, max_value=9),
+       data=st.data(), delimiter=st.sampled_from([",", "\t"]))
+@FILE_EXAMPLES
+def test_tables_written_in_blocks_are_one_writers_bytes_and_read_back(monkeypatch, rows, block,
+                                                                     data, delimiter):
+    """A long table is formatted in blocks on every core: small blocks here put the
+    blocks' seams everywhere, and the bytes must be those of one pyarrow call (the
+    order of blocks, none lost or doubled) and read back to the same doubles."""
+    import io
+
+    import pyarrow.csv
+
+    from misalign import report
+    columns = {"k": np.arange(rows),
+               "x": np.array(data.draw(st.lists(finite_doubles, min_size=rows, max_size=rows))),
+               "y": np.array(data.draw(st.lists(finite_doubles, min_size=rows, max_size=rows)))}
+    whole = io.BytesIO()
+    pyarrow.csv.write_csv(report._arrow_table(columns), whole, pyarrow.csv.WriteOptions(
+        include_header=False, delimiter=delimiter, quoting_style="none"))
+    monkeypatch.setattr(report, "ROWS_PER_BLOCK", block)
+    blocks = io.BytesIO()
+    report.write_delimited(blocks, columns, delimiter=delimiter)
+    assert blocks.getvalue() == whole.getvalue()
+    lines = blocks.getvalue().decode().splitlines()
+    assert len(lines) == rows
+    for name, index in (("x", 1), ("y", 2)):
+        np.testing.assert_array_equal([float(line.split(delimiter)[index]) for line in lines],
+                                      columns[name])
+
+
 def test_the_dynamic_level_restarts_at_each_segment(tmp_path):
     rows = motion_rows(0.0, 1.5) + motion_rows(3.0, 4.5, phase=2.0)
     path = write_rows(tmp_path / "rec.csv", ["time_s", "rud_deg", "fe_deg"], rows)
