@@ -10,8 +10,8 @@ degrees, as a motion-capture export writes them) in a temporary directory, then 
 * in one process, the long recording's stages: read, evaluate, write csv, write
   parquet, plot.
 
-Machines here are noisy (other jobs share the cores): each command runs ``--repeats``
-times and the best is compared, so ratios are what to read.
+Machines here are noisy (other jobs share the cores): the commands run in turn,
+``--repeats`` rounds, and each one's best is compared, so ratios are what to read.
 
 misalign's bytecode is compiled first (``compileall``), as installing a wheel does: this
 machine sets PYTHONDONTWRITEBYTECODE=1, under which an editable install would otherwise
@@ -51,13 +51,17 @@ def write_long_recording(path: Path):
     return time_s.size
 
 
-def best_wall_s(command, repeats):
-    times = []
+def best_wall_s(commands, repeats):
+    """{name: best wall seconds} of each command, run ``repeats`` times in turn (one of
+    each, then again), so that a slow spell of the machine falls on all of them."""
+    times = {name: [] for name in commands}
     for _ in range(repeats):
-        start = time.perf_counter()
-        subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        times.append(time.perf_counter() - start)
-    return min(times)
+        for name, command in commands.items():
+            start = time.perf_counter()
+            subprocess.run(command, check=True, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL)
+            times[name].append(time.perf_counter() - start)
+    return {name: min(values) for name, values in times.items()}
 
 
 def stages(path: Path, out: Path):
@@ -93,7 +97,7 @@ def stages(path: Path, out: Path):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     arguments = parser.parse_args(argv)
     python = sys.executable
     import misalign
@@ -112,13 +116,16 @@ def main(argv=None):
                                  str(directory / "warm-long")]):
             subprocess.run(command, check=True, stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL)
-        pydrake_s = best_wall_s([python, "-c", "import pydrake.all"], arguments.repeats)
-        default_s = best_wall_s(study + ["--out", str(directory / "default")], arguments.repeats)
-        long_csv_s = best_wall_s(study + ["--trajectory", str(long_path), "--out",
-                                          str(directory / "long-csv")], arguments.repeats)
-        long_parquet_s = best_wall_s(study + ["--trajectory", str(long_path), "--format",
-                                              "parquet", "--out", str(directory / "long-pq")],
-                                     arguments.repeats)
+        best = best_wall_s({
+            "pydrake": [python, "-c", "import pydrake.all"],
+            "default": study + ["--out", str(directory / "default")],
+            "long csv": study + ["--trajectory", str(long_path), "--out",
+                                 str(directory / "long-csv")],
+            "long parquet": study + ["--trajectory", str(long_path), "--format", "parquet",
+                                     "--out", str(directory / "long-pq")]},
+            arguments.repeats)
+        pydrake_s, default_s = best["pydrake"], best["default"]
+        long_csv_s, long_parquet_s = best["long csv"], best["long parquet"]
         timings, samples, columns = stages(long_path, directory)
     print(f"bare import pydrake.all:               {pydrake_s:6.2f} s")
     print(f"default 40 s study:                    {default_s:6.2f} s  "

@@ -33,8 +33,8 @@ class PlotProcess:
 
     def start(self, path, columns, title):
         """Send the plot to the helper and return ``finish()``, which waits for the PNG
-        (or draws it here if the helper failed): the caller writes its other files in
-        between, while the helper draws."""
+        (or draws it here if the helper failed) and says whether the helper drew it: the
+        caller writes its other files in between, while the helper draws."""
         from misalign.strap_plot import draw_strap_loads, plotted_series
         # Decimated here: the pipe carries a few thousand points, not the recording.
         series = plotted_series(columns)
@@ -60,6 +60,7 @@ class PlotProcess:
                     _end(process)
             if not drawn:
                 draw_strap_loads(path, series, title)
+            return drawn
 
         return finish
 
@@ -81,20 +82,24 @@ def _end(process):
 
 
 def main() -> int:
-    """The helper: import matplotlib, draw a throwaway text (font set-up), then plot the
-    one payload read from stdin and answer ``ok`` on stdout."""
+    """The helper: import matplotlib, warm it up on a placeholder figure and an empty
+    frame, then plot the one payload read from stdin on that frame and answer ``ok`` on
+    stdout."""
     import io
 
-    from misalign.strap_plot import draw_strap_loads, placeholder_series
+    from misalign.strap_plot import StrapLoadsFigure, draw_strap_loads, placeholder_series
 
-    # The whole figure once, on placeholder data, while the study runs: the first draw
-    # pays for fonts, tick and legend machinery (about twice a later draw's cost).
+    # While the study runs: a whole figure once on placeholder data (the first draw pays
+    # for fonts, tick and legend machinery, about twice a later draw's cost), then the
+    # frame the study's plot will be drawn on.
     draw_strap_loads(io.BytesIO(), placeholder_series(), "warm")
+    frame = StrapLoadsFigure()
+    frame.draw_frame()
     try:
         path, series, title = pickle.load(sys.stdin.buffer)
     except (EOFError, pickle.UnpicklingError):
         return 1  # the study ended without a plot to draw
-    draw_strap_loads(path, series, title)
+    frame.draw(path, series, title)
     sys.stdout.buffer.write(READY)
     sys.stdout.buffer.flush()
     return 0

@@ -73,38 +73,58 @@ class PlotHere:
 
 def draw_strap_loads(path, series, title):
     """strap_loads.png from ``plotted_series``."""
-    # The object-oriented API without pyplot: pyplot's import and its figure manager
-    # cost a study about 0.2 s, and a fixed layout saves tight_layout's text measuring.
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    StrapLoadsFigure().draw(path, series, title)
 
-    figure = Figure(figsize=(9, 8))
-    FigureCanvasAgg(figure)
-    top, middle, bottom = figure.subplots(3, 1, sharex=True)
 
-    def line(axes, name, *style, **options):
-        axes.plot(*series[name], *style, **options)
+class StrapLoadsFigure:
+    """The plot's frame (three axes, their labels, the layout) built before its data:
+    the plot helper builds one and draws it once while the study runs, so that only the
+    lines, legends and title are left for when the data arrive (about a quarter of the
+    draw). ``draw`` gives the same bytes on a fresh frame or on one drawn before."""
 
-    line(top, "fe_deg", label="FE (flexion +)")
-    line(top, "rud_deg", label="RUD (ulnar +)")
-    top.set_ylabel("wrist angle (deg)")
-    top.legend(loc="upper right")
-    for axis in AXES:
-        line(middle, f"hand_disp_{axis}_mm", label=f"hand {axis}")
-    line(middle, "hand_disp_mm", "k", label="hand |disp|")
-    if np.any(series["forearm_disp_mm"][1]):
-        line(middle, "forearm_disp_mm", "k--", label="forearm |disp|")
-    middle.set_ylabel("strap displacement (mm)")
-    middle.legend(loc="upper right", fontsize="small")
-    for axis in AXES:
-        line(bottom, f"hand_force_{axis}_n", label=f"hand {axis}")
-    line(bottom, "hand_force_n", "k", label="hand |force|")
-    bottom.set_ylabel("strap force on hand (N)")
-    bottom.set_xlabel("time (s)")
-    bottom.legend(loc="upper right", fontsize="small")
-    top.set_title(title)
-    figure.subplots_adjust(left=0.08, right=0.98, top=0.96, bottom=0.06, hspace=0.08)
-    # No software/date metadata keeps the PNG byte-identical across runs; the lightest
-    # zlib level encodes ~4x faster than the default for a slightly larger file.
-    figure.savefig(path, dpi=110, metadata={"Software": None},
-                   pil_kwargs={"compress_level": 1})
+    def __init__(self):
+        # The object-oriented API without pyplot: pyplot's import and its figure manager
+        # cost a study about 0.2 s, and a fixed layout saves tight_layout's text measuring.
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.figure = Figure(figsize=(9, 8))
+        FigureCanvasAgg(self.figure)
+        self.axes = self.figure.subplots(3, 1, sharex=True)
+        top, middle, bottom = self.axes
+        top.set_ylabel("wrist angle (deg)")
+        middle.set_ylabel("strap displacement (mm)")
+        bottom.set_ylabel("strap force on hand (N)")
+        bottom.set_xlabel("time (s)")
+        self.figure.subplots_adjust(left=0.08, right=0.98, top=0.96, bottom=0.06, hspace=0.08)
+
+    def draw_frame(self):
+        """Draw the empty frame once (its ticks, fonts and text layouts made)."""
+        import io
+        self.figure.savefig(io.BytesIO(), format="png", dpi=110)
+
+    def draw(self, path, series, title):
+        """The series' lines, the legends and the title, saved as PNG to ``path``."""
+        top, middle, bottom = self.axes
+
+        def line(axes, name, *style, **options):
+            axes.plot(*series[name], *style, **options)
+
+        line(top, "fe_deg", label="FE (flexion +)")
+        line(top, "rud_deg", label="RUD (ulnar +)")
+        top.legend(loc="upper right")
+        for axis in AXES:
+            line(middle, f"hand_disp_{axis}_mm", label=f"hand {axis}")
+        line(middle, "hand_disp_mm", "k", label="hand |disp|")
+        if np.any(series["forearm_disp_mm"][1]):
+            line(middle, "forearm_disp_mm", "k--", label="forearm |disp|")
+        middle.legend(loc="upper right", fontsize="small")
+        for axis in AXES:
+            line(bottom, f"hand_force_{axis}_n", label=f"hand {axis}")
+        line(bottom, "hand_force_n", "k", label="hand |force|")
+        bottom.legend(loc="upper right", fontsize="small")
+        top.set_title(title)
+        # No software/date metadata keeps the PNG byte-identical across runs; the lightest
+        # zlib level encodes ~4x faster than the default for a slightly larger file.
+        self.figure.savefig(path, dpi=110, metadata={"Software": None},
+                            pil_kwargs={"compress_level": 1})

@@ -47,11 +47,16 @@ def _helpers_of_this_process():
     return found
 
 
-def test_the_helper_draws_the_same_bytes_as_this_process(tmp_path):
+@pytest.mark.parametrize("forearm_moves", [False, True])
+def test_the_helper_draws_the_same_bytes_as_this_process(tmp_path, forearm_moves):
+    """The helper draws on a frame it drew once before (and after a warm-up figure);
+    this process on a fresh one: the same bytes, with and without the forearm's line."""
     columns = _columns()
+    if forearm_moves:
+        columns["forearm_disp_mm"] = 0.5 * np.abs(np.cos(columns["time_s"]))
     plot_strap_loads(tmp_path / "here.png", columns, "a title")
     helper = PlotProcess()
-    helper(tmp_path / "helper.png", columns, "a title")
+    assert helper.start(tmp_path / "helper.png", columns, "a title")() is True  # not a fallback
     assert (tmp_path / "helper.png").read_bytes() == (tmp_path / "here.png").read_bytes()
     assert helper.process is None and _helpers_of_this_process() == []
 
