@@ -117,7 +117,7 @@ def plot_png(runs) -> bytes:
     from misalign.strap_plot import decimated_for_plot  # peaks kept, cost bounded
     for run, label in zip(order, labels):
         time_axes.plot(*decimated_for_plot(run.motion.time_s,
-                                           np.linalg.norm(run.loads.hand.force_n, axis=1)),
+                                           run.loads.hand.force_magnitude_n),
                        label=label, linewidth=1)
     time_axes.set_xlabel("time (s)")
     time_axes.set_ylabel("|hand-strap force| (N)")

@@ -80,8 +80,8 @@ def study_metrics(motion: WristMotion, loads: Loads, settings, centre_offset_mm)
     """Scalar metrics of one run (units in the names). ``centre_offset_mm``: (N,) the
     human model's centre minus the exo's centre along X0 (``StudyCase.centre_offset_mm``)."""
     hand, forearm = loads.hand, loads.forearm
-    hand_disp_mm = 1e3 * np.linalg.norm(hand.displacement_m, axis=1)
-    hand_force_n = np.linalg.norm(hand.force_n, axis=1)
+    hand_disp_mm = 1e3 * hand.displacement_magnitude_m
+    hand_force_n = hand.force_magnitude_n
     stresses = {}
     for strap_name, strap_loads in (("hand", hand), ("forearm", forearm)):
         area = getattr(settings, f"{strap_name}_strap").contact_area_cm2
@@ -104,12 +104,12 @@ def study_metrics(motion: WristMotion, loads: Loads, settings, centre_offset_mm)
         "hand_force_peak_n": float(hand_force_n.max()),
         "hand_force_rms_n": _rms(hand_force_n),
         "hand_force_axial_peak_n": _peak(hand.force_n[:, 0]),
-        "hand_torque_peak_nm": float(np.linalg.norm(hand.torque_nm, axis=1).max()),
+        "hand_torque_peak_nm": float(hand.torque_magnitude_nm.max()),
         "hand_pressure_peak_kpa": peaks["hand", "pressure"],
         "hand_shear_peak_kpa": peaks["hand", "shear"],
-        "forearm_disp_peak_mm": float(1e3 * np.linalg.norm(forearm.displacement_m, axis=1).max()),
-        "forearm_force_peak_n": float(np.linalg.norm(forearm.force_n, axis=1).max()),
-        "forearm_torque_peak_nm": float(np.linalg.norm(forearm.torque_nm, axis=1).max()),
+        "forearm_disp_peak_mm": float(1e3 * forearm.displacement_magnitude_m.max()),
+        "forearm_force_peak_n": float(forearm.force_magnitude_n.max()),
+        "forearm_torque_peak_nm": float(forearm.torque_magnitude_nm.max()),
         "forearm_pressure_peak_kpa": peaks["forearm", "pressure"],
         "forearm_shear_peak_kpa": peaks["forearm", "shear"],
     }

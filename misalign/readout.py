@@ -18,6 +18,7 @@ alone turns them into what a designer reads, for every level and design:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from pydrake.multibody.tree import PrismaticJoint
@@ -26,13 +27,34 @@ from misalign.case import PlantTrajectory, StudyCase
 from misalign.tree import StateLoads, evaluate_states
 
 
+def row_lengths(vectors):
+    """(N,) Euclidean lengths of the rows of an (N, 3) array: the same doubles as
+    ``np.linalg.norm(vectors, axis=1)`` (the squares summed in the same order), about
+    twice as fast on long recordings."""
+    x, y, z = np.asarray(vectors, dtype=float).T
+    return np.sqrt(x * x + y * y + z * z)
+
+
 @dataclass(frozen=True)
 class StrapLoads:
-    """One strap over the samples, (N, 3) arrays in the exo cuff's axes."""
+    """One strap over the samples, (N, 3) arrays in the exo cuff's axes, and their
+    magnitudes (N,), computed once for the metrics, tables and viewer."""
 
     displacement_m: np.ndarray
     force_n: np.ndarray
     torque_nm: np.ndarray
+
+    @cached_property
+    def displacement_magnitude_m(self):
+        return row_lengths(self.displacement_m)
+
+    @cached_property
+    def force_magnitude_n(self):
+        return row_lengths(self.force_n)
+
+    @cached_property
+    def torque_magnitude_nm(self):
+        return row_lengths(self.torque_nm)
 
 
 @dataclass(frozen=True)

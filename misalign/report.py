@@ -43,12 +43,14 @@ def timeseries_columns(motion, loads, settings, centre_offset_mm):
     }
     for strap_name, strap_loads, strap in (("hand", loads.hand, settings.hand_strap),
                                            ("forearm", loads.forearm, settings.forearm_strap)):
-        for quantity, values, scale, unit in (("disp", strap_loads.displacement_m, 1e3, "mm"),
-                                              ("force", strap_loads.force_n, 1.0, "n"),
-                                              ("torque", strap_loads.torque_nm, 1.0, "nm")):
+        for quantity, values, magnitude, scale, unit in (
+                ("disp", strap_loads.displacement_m, strap_loads.displacement_magnitude_m,
+                 1e3, "mm"),
+                ("force", strap_loads.force_n, strap_loads.force_magnitude_n, 1.0, "n"),
+                ("torque", strap_loads.torque_nm, strap_loads.torque_magnitude_nm, 1.0, "nm")):
             for k, axis in enumerate(AXES):
                 columns[f"{strap_name}_{quantity}_{axis}_{unit}"] = scale * values[:, k]
-            columns[f"{strap_name}_{quantity}_{unit}"] = scale * np.linalg.norm(values, axis=1)
+            columns[f"{strap_name}_{quantity}_{unit}"] = scale * magnitude
         columns[f"{strap_name}_pressure_kpa"] = cuff_pressure_kpa(strap_loads.force_n[:, 1],
                                                                   strap.contact_area_cm2)
         columns[f"{strap_name}_shear_kpa"] = cuff_shear_kpa(

@@ -318,7 +318,7 @@ def _check_stretch(case, trajectory, time_step_s):
     loads = read_loads(case, trajectory)
     straps = [("hand", loads.hand)] + ([] if loads.forearm_is_mount else [("forearm", loads.forearm)])
     for name, strap in straps:
-        stretch = np.linalg.norm(strap.displacement_m, axis=1)
+        stretch = strap.displacement_magnitude_m
         if np.any(stretch > DIVERGED_STRETCH_M):
             first = int(np.argmax(stretch > DIVERGED_STRETCH_M))
             raise EvaluationError(

@@ -28,8 +28,8 @@ class ViewerGui:
     def _status_text(self):
         lines = []
         for run in self.runs:
-            peak_hand = float(np.max(np.linalg.norm(run.loads.hand.force_n, axis=1)))
-            peak_forearm = float(np.max(np.linalg.norm(run.loads.forearm.force_n, axis=1)))
+            peak_hand = float(np.max(run.loads.hand.force_magnitude_n))
+            peak_forearm = float(np.max(run.loads.forearm.force_magnitude_n))
             forearm = "forearm mount" if run.loads.forearm_is_mount else "forearm"
             level = run.level if run.level == run.settings.level else (
                 f"{run.level} (asked {run.settings.level}: passive degrees of freedom)")
@@ -168,9 +168,9 @@ class ViewerGui:
         single = len(self.runs) == 1
         for k, (run, scene) in enumerate(zip(self.runs, self.scenes)):
             index = [scene.sample_index(t) for t in t_rows]
-            hand = np.linalg.norm(run.loads.hand.force_n, axis=1)[index]
+            hand = run.loads.hand.force_magnitude_n[index]
             if single:
-                forearm = np.linalg.norm(run.loads.forearm.force_n, axis=1)[index]
+                forearm = run.loads.forearm.force_magnitude_n[index]
                 hex_of = lambda rgb: "#%02x%02x%02x" % rgb  # noqa: E731
                 lines.append(("hand N", hex_of(COLORS["hand_force"]), hand))
                 name = "mount N" if run.loads.forearm_is_mount else "forearm N"

@@ -283,3 +283,18 @@ def test_a_long_dynamic_run_reports_its_progress(monkeypatch):
     simulate(make_case("fixed_axis", _slow_motion(), mode="human-led"), report=notes.append)
     assert "steps of" in notes[0]
     assert [note.split(": ")[1].split(" ")[0] for note in notes[1:]] == ["25", "50", "75"]
+
+
+@given(rows=st.lists(st.tuples(*[st.floats(allow_nan=False, allow_infinity=False,
+                                           min_value=-1e150, max_value=1e150)] * 3),
+                     min_size=1, max_size=40),
+       transposed=st.booleans())
+@hypothesis_settings(max_examples=200, deadline=None)
+def test_strap_magnitudes_are_numpys_norms_bit_for_bit(rows, transposed):
+    """The readout's row lengths replace np.linalg.norm(axis=1) in every table and
+    metric: the same doubles, for contiguous rows and for strided views."""
+    from misalign.readout import row_lengths
+    vectors = np.array(rows, dtype=float)
+    if transposed:
+        vectors = np.ascontiguousarray(vectors.T).T  # a Fortran-ordered view
+    np.testing.assert_array_equal(row_lengths(vectors), np.linalg.norm(vectors, axis=1))
