@@ -382,11 +382,16 @@ decimal_text = st.builds(
        start=st.sampled_from(["0", "12.5", "3600.125", "-1.5", ".25", "3600.0000000000005"]),
        # The last two: float reprs, 17 digits, too wide for one int64 at a common scale.
        step=st.sampled_from(["0.01", "0.005", "0.0083", "1", "0.015000000000000001",
-                             "0.33333333333333331"]))
+                             "0.33333333333333331"]),
+       # Blocks of the element-wise arithmetic: small ones put their seams everywhere.
+       block=st.integers(min_value=1, max_value=7))
 @FILE_EXAMPLES
 def test_the_columnar_reader_gives_the_careful_readers_numbers_bit_for_bit(
-        tmp_path, cells, start, step):
+        tmp_path, monkeypatch, cells, start, step, block):
     import decimal
+
+    import misalign.trajectory.columnar as columnar
+    monkeypatch.setattr(columnar, "BLOCK_ELEMENTS", block)
     # Fixed-point text ("0E-18" would be exponent notation, the careful reader's alone).
     times = [format(decimal.Decimal(start) + k * decimal.Decimal(step), "f")
              for k in range(len(cells))]

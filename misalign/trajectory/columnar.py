@@ -284,23 +284,48 @@ class ColumnarColumns:
         power = exponent - _POWER_RANGE.start
         if power.min() < 0 or power.max() >= len(_POWER_RANGE):
             raise ColumnarUnavailable("exponent outside the table")
-        constant_high = _RAD_PER_DEG_POWERS[power, 0]
-        constant_low = _RAD_PER_DEG_POWERS[power, 1]
-        # The mantissa exactly as high + low doubles (|low| <= 2^10 for 18 digits).
-        mantissa_high = mantissa.astype(np.float64)
-        mantissa_low = (mantissa - mantissa_high.astype(np.int64)).astype(np.float64)
-        product, error = _exact_product(mantissa_high, constant_high)
-        tail = error + (mantissa_high * constant_low + mantissa_low * constant_high)
-        result = product + tail
-        residual = tail - (result - product)
-        # Rounded correctly unless the exact product lies within the double-double's
-        # error (< 2^-100 relative) of a halfway point, or at a binade edge.
-        magnitude = np.abs(result)
-        ambiguous = (np.abs(residual) >= 0.5 * np.spacing(magnitude) - 2.0 ** -100 * magnitude)
-        ambiguous |= (magnitude > 0) & (np.frexp(magnitude)[0] == 0.5)
+        result, ambiguous = in_blocks(_rounded_radians, mantissa, power)
         if ambiguous.any():
             texts = cells[0]
             for position in np.flatnonzero(ambiguous):
                 result[position] = abs(float(_DECIMAL_CONTEXT.multiply(
                     decimal.Decimal(texts[int(position)].as_py()), _RAD_PER_DEG_DECIMAL)))
         return np.where(negative, -result, result)
+
+
+# Elements per block of the element-wise arithmetic: its dozen temporaries then stay in
+# the cache (a 720,001-row column's whole-array temporaries, 5.8 MB each, made the
+# same arithmetic 4-10x slower, much of it in page faults).
+BLOCK_ELEMENTS = 32_768
+
+
+def in_blocks(function, *arrays):
+    """``function(*arrays)`` computed on blocks of ``BLOCK_ELEMENTS`` elements and
+    joined: the same values for an element-wise ``function`` returning a tuple of
+    arrays, without whole-column temporaries."""
+    count = len(arrays[0])
+    if count <= BLOCK_ELEMENTS:
+        return function(*arrays)
+    pieces = [function(*(array[start:start + BLOCK_ELEMENTS] for array in arrays))
+              for start in range(0, count, BLOCK_ELEMENTS)]
+    return tuple(np.concatenate(parts) for parts in zip(*pieces))
+
+
+def _rounded_radians(mantissa, power):
+    """(|degrees| x pi/180 as doubles, whether each may be misrounded) for digits
+    ``mantissa`` x 10^(power + _POWER_RANGE.start): a double-double product."""
+    constant_high = _RAD_PER_DEG_POWERS[power, 0]
+    constant_low = _RAD_PER_DEG_POWERS[power, 1]
+    # The mantissa exactly as high + low doubles (|low| <= 2^10 for 18 digits).
+    mantissa_high = mantissa.astype(np.float64)
+    mantissa_low = (mantissa - mantissa_high.astype(np.int64)).astype(np.float64)
+    product, error = _exact_product(mantissa_high, constant_high)
+    tail = error + (mantissa_high * constant_low + mantissa_low * constant_high)
+    result = product + tail
+    residual = tail - (result - product)
+    # Rounded correctly unless the exact product lies within the double-double's
+    # error (< 2^-100 relative) of a halfway point, or at a binade edge.
+    magnitude = np.abs(result)
+    ambiguous = (np.abs(residual) >= 0.5 * np.spacing(magnitude) - 2.0 ** -100 * magnitude)
+    ambiguous |= (magnitude > 0) & (np.frexp(magnitude)[0] == 0.5)
+    return result, ambiguous
