@@ -413,6 +413,19 @@ def test_the_columnar_reader_gives_the_careful_readers_numbers_bit_for_bit(
     assert list(fast.line_numbers) == careful.line_numbers
 
 
+@given(body=st.lists(st.sampled_from([b"1", b",", b".", b"-", b" ", b"\t", b"#", b"\r", b"\n"]),
+                     max_size=60).map(b"".join))
+@settings(max_examples=500, deadline=None)
+def test_the_quick_blank_line_scan_agrees_with_the_line_by_line_one(body):
+    """The columnar reader's pre-scan for comment or blank lines among the rows (which
+    would shift its row numbers) says what the line-by-line regular expression says."""
+    import re
+
+    from misalign.trajectory.columnar import _comment_or_blank_lines
+    expected = re.search(rb"\n[ \t]*(#|\r?\n)", b"\n" + body.rstrip()) is not None
+    assert _comment_or_blank_lines(body) == expected
+
+
 def test_the_careful_reader_names_the_cell_the_columnar_reader_could_not_take(tmp_path):
     rows = motion_rows(0.0, 1.0)
     rows[40] = (rows[40][0], "twelve", rows[40][2])

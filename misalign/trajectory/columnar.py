@@ -105,7 +105,7 @@ def columnar_columns(path: Path, name: str):
         raise ColumnarUnavailable("unreadable") from None
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
-    if b'"' in data or data.count(b"\r") != data.count(b"\r\n"):
+    if b'"' in data or (b"\r" in data and data.count(b"\r") != data.count(b"\r\n")):
         raise ColumnarUnavailable("quotes or lone carriage returns")
     line_number, position = 0, 0
     while True:
@@ -120,7 +120,7 @@ def columnar_columns(path: Path, name: str):
         position = end + 1
     body = data[end + 1:]
     # Comment or blank lines among the rows would shift the row numbers.
-    if re.search(rb"\n[ \t]*(#|\r?\n)", b"\n" + body.rstrip()):
+    if _comment_or_blank_lines(body):
         raise ColumnarUnavailable("comment or blank lines among the rows")
     try:
         header = [cell.strip() for cell in line.decode("utf-8").split(",")]
@@ -141,6 +141,20 @@ def columnar_columns(path: Path, name: str):
     if table.num_rows == 0:
         raise ColumnarUnavailable("no rows")
     return header, ColumnarColumns(name, table, line_number)
+
+
+# Byte pairs one of which every comment or blank line among the rows contains.
+_NEAR_BLANK = (b"#", b"\n\n", b"\n\r\n", b" \n", b"\t\n", b" \r\n", b"\t\r\n")
+
+
+def _comment_or_blank_lines(body: bytes) -> bool:
+    """Whether a line of ``body`` (ignoring trailing blank lines) is blank, white space
+    or a comment: a few substring scans first (fast), the regular expression, which
+    visits every line break, only when one of them could be such a line."""
+    text = b"\n" + body.rstrip()
+    if not any(pattern in text for pattern in _NEAR_BLANK):
+        return False
+    return re.search(rb"\n[ \t]*(#|\r?\n)", text) is not None
 
 
 class ColumnarColumns:
