@@ -30,9 +30,23 @@ import time
 WORKER_ENVIRONMENT = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
                       "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
-# Dask settings of the local cluster's workers (a remote cluster's are its own: start its
-# workers with DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False for the same effect).
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+# Dask settings of the local cluster: its scheduler and nannies (in this process) and
+# its workers (a remote cluster's are its own: start its workers with
+# DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False for the same effect).
+# * The workers' statistical profiler samples every task's stack from another thread:
+#   it doubled the time of a case on this engine.
+# * Every server's event-loop tick (20 ms by default: only the "event loop was
+#   unresponsive" diagnostic reads it), system monitor (500 ms: dashboard statistics)
+#   and memory monitor (100 ms) are periodic callbacks on the same cores as the cases:
+#   during 1250 quasi-static cases on 2 workers they took 0.6 s of CPU in this process
+#   and 0.3 s in each worker, a few per cent of a 7 s run, and of the 2-worker speed-up.
+#   At 0.5 s / 2 s / 0.5 s they cost a third of that (measured on an idle cluster:
+#   0.38 -> 0.12 s of CPU per 10 s here, 0.17 -> 0.05 s per worker) and still notice a
+#   stuck loop or a worker over its memory limit within a second.
+CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+                  "distributed.admin.tick.interval": "500ms",
+                  "distributed.admin.system-monitor.interval": "2s",
+                  "distributed.worker.memory.monitor-interval": "500ms"}
 
 
 # How long to wait for a scheduler to answer, or for the first worker to join (s).
@@ -95,9 +109,7 @@ class Cluster:
                                      set_as_default=False)
             else:
                 import dask
-                # The workers' statistical profiler samples every task's stack from
-                # another thread: it doubled the time of a case on this engine.
-                with dask.config.set(WORKER_CONFIG):
+                with dask.config.set(CLUSTER_CONFIG):
                     self.cluster = LocalCluster(
                         n_workers=self.workers or 1, threads_per_worker=1, processes=True,
                         host="127.0.0.1", dashboard_address=None, silence_logs=50,
