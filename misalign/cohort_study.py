@@ -171,19 +171,25 @@ def run_cohort_study(study: StudyFile, out_dir, *, workers=None, scheduler=None,
             if report is not None:
                 report(f"optimise {spec.kind}: {optimisations[-1]['reading']}")
         phases["optimise_s"] = time.perf_counter() - mark
-    mark = time.perf_counter()
-    ids = sorted({case.case_id for case in cases} | set(optimisation_ids))
-    rows = table.sorted_rows(ids)
-    write_tables(out_dir, rows)
-    write_optimisations(out_dir, optimisations)
-    from misalign.cohort_report import write_report
-    write_report(out_dir, study, [row for row in rows if row["stage"] == "grid"], optimisations)
-    failed = [row for row in rows if row.get("error")]
-    if failed and report is not None:
-        report(f"{len(failed)} of {len(rows)} cases failed (first: case {failed[0]['case_id']}"
-               f", {failed[0]['design']}, {failed[0]['subject']}: {failed[0]['error']}); "
-               "their rows carry the error and no metrics")
-    phases["write_s"] = time.perf_counter() - mark
+        # Every case is in: the cluster stops while this process writes.
+        cluster.close_in_background()
+        mark = time.perf_counter()
+        ids = sorted({case.case_id for case in cases} | set(optimisation_ids))
+        rows = table.sorted_rows(ids)
+        write_tables(out_dir, rows)
+        write_optimisations(out_dir, optimisations)
+        from misalign.cohort_report import write_report
+        write_report(out_dir, study, [row for row in rows if row["stage"] == "grid"],
+                     optimisations)
+        failed = [row for row in rows if row.get("error")]
+        if failed and report is not None:
+            report(f"{len(failed)} of {len(rows)} cases failed (first: case "
+                   f"{failed[0]['case_id']}, {failed[0]['design']}, {failed[0]['subject']}: "
+                   f"{failed[0]['error']}); their rows carry the error and no metrics")
+        phases["write_s"] = time.perf_counter() - mark
+        mark = time.perf_counter()
+    # Leaving the block waited for the cluster to stop (what the writing did not hide).
+    phases["close_wait_s"] = time.perf_counter() - mark
     wall_s = time.perf_counter() - started
     run_info = CohortRun(out_dir=out_dir, rows=rows, optimisations=optimisations,
                          computed=computed["count"], reused=len(rows) - computed["count"],
