@@ -50,6 +50,10 @@ class StudyContext:
     study_seed: int
     versions: dict
     swept_paths: tuple = ()
+    # name -> base d2 model with its domain of validity already computed here: building
+    # a rational model's domain is ~70 ms, once per worker process otherwise, at the
+    # start of every worker's first case (the same numbers: one computation, pickled).
+    d2_models: dict = dataclasses.field(default_factory=dict)
 
 
 class OffsetD2:
@@ -109,7 +113,7 @@ _TUNED: dict = {}
 def subject_motion(context: StudyContext, case: CaseSpec):
     """(motion, base d2 model) of a case's subject, cached per process."""
     key = (context.key, case.trajectory, case.subject.index, case.d2_model)
-    base = base_d2_model(case.d2_model)
+    base = context.d2_models.get(case.d2_model) or base_d2_model(case.d2_model)
     if key not in _MOTIONS:
         from misalign.motion import wrist_motion
         from misalign.segments import with_segment_rates

@@ -98,6 +98,17 @@ def study_context(study: StudyFile, recordings) -> StudyContext:
                         swept_paths=tuple(axis.path for axis in study.sweep))
 
 
+def with_d2_models(context: StudyContext, study: StudyFile) -> StudyContext:
+    """The context carrying the study's base d2 models, their domains computed (after
+    ``check_cases_can_run`` has refused unusable ones)."""
+    from misalign.case_run import base_d2_model
+    from misalign.d2.domain import model_domain
+    models = {name: base_d2_model(name) for name in study.d2_models}
+    for model in models.values():
+        model_domain(model)
+    return dataclasses.replace(context, d2_models=models)
+
+
 def _warm():
     """On every worker before the clock starts: imports and compiled kernels."""
     import misalign.case_run  # noqa: F401
@@ -116,6 +127,7 @@ def run_cohort_study(study: StudyFile, out_dir, *, workers=None, scheduler=None,
     context = study_context(study, recordings)
     subjects = cohort(study)
     check_cases_can_run(study, context, subjects)
+    context = with_d2_models(context, study)
     cases = grid_cases(study, subjects)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     table = CaseTable(out_dir, fingerprint, study.to_dict()).open()
