@@ -22,7 +22,6 @@ too (README).
 from __future__ import annotations
 
 import math
-import os
 import sys
 import threading
 import time
@@ -94,28 +93,6 @@ class Progress:
             self.last = now
 
 
-def _stop_at_low_priority(cluster):
-    """Lower the local workers' CPU priority before they stop: a worker process spends
-    about 0.25 s of CPU exiting (Drake's and numba's objects and modules torn down),
-    and with two of them on two cores this process's tables and report, written
-    meanwhile, took 0.15-0.3 s longer; at nice 19 they exit on what CPU is left.
-    Linux's nice values are per thread, hence every thread of each. Best effort: a
-    platform without them, or a worker already gone, just stops as it would."""
-    for nanny in list(getattr(cluster, "workers", {}).values()):
-        pid = getattr(nanny, "pid", None)
-        if not pid or not hasattr(os, "setpriority"):
-            continue
-        try:
-            threads = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
-        except OSError:
-            threads = [pid]
-        for tid in threads:
-            try:
-                os.setpriority(os.PRIO_PROCESS, tid, 19)
-            except OSError:
-                pass
-
-
 class Cluster:
     """A Dask client on a local or remote cluster (a context manager)."""
 
@@ -140,6 +117,8 @@ class Cluster:
                         host="127.0.0.1", dashboard_address=None, silence_logs=50,
                         env=WORKER_ENVIRONMENT)
                 self.client = Client(self.cluster, set_as_default=False)
+                from misalign.worker_exit import FastExit
+                self.client.register_plugin(FastExit())
         except (OSError, TimeoutError) as error:
             self.close()
             where = f"scheduler {self.scheduler}" if self.scheduler else "a local cluster"
@@ -153,12 +132,9 @@ class Cluster:
 
     def close_in_background(self):
         """Start closing on a thread and return at once; ``close()`` (leaving the
-        ``with``) waits for it. Stopping a local cluster takes about 0.3 s, nearly all of
-        it waiting for the worker processes to exit: the caller writes its tables and
-        report meanwhile instead of after."""
+        ``with``) waits for it: the caller writes its tables and report meanwhile
+        instead of after the workers have stopped (``misalign.worker_exit``)."""
         if self._closing is None:
-            if self.cluster is not None:
-                _stop_at_low_priority(self.cluster)
             self._closing = threading.Thread(target=self._close_now, daemon=True,
                                              name="misalign-cluster-close")
             self._closing.start()

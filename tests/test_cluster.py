@@ -5,7 +5,6 @@ what a study relies on, not Dask's internals."""
 
 import os
 import pickle
-import sys
 import tomllib
 from pathlib import Path
 
@@ -42,34 +41,57 @@ def test_local_workers_run_with_the_cluster_settings():
     assert seen == CLUSTER_CONFIG
 
 
-def _alive(pid):
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
+class _Probe:
+    """Writes its file when the interpreter's final teardown frees it (os functions held
+    here: module globals are gone by then)."""
+
+    def __init__(self, path):
+        self.path, self.open, self.write, self.close = path, os.open, os.write, os.close
+
+    def __del__(self):
+        descriptor = self.open(self.path, os.O_WRONLY | os.O_CREAT, 0o644)
+        self.write(descriptor, b"teardown")
+        self.close(descriptor)
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice values")
-def test_stopping_workers_drop_to_low_priority_and_close_waits_for_them():
-    from misalign.distributed import _stop_at_low_priority
-    cluster = Cluster(workers=2).__enter__()
-    try:
-        cluster.wait_for_workers(2)
-        pids = [nanny.pid for nanny in cluster.cluster.workers.values()]
-        assert len(pids) == 2 and all(os.getpriority(os.PRIO_PROCESS, p) == 0 for p in pids)
-        _stop_at_low_priority(cluster.cluster)
-        for pid in pids:
-            threads = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
-            assert len(threads) > 1
-            assert {os.getpriority(os.PRIO_PROCESS, tid) for tid in threads} == {19}
-        assert os.getpriority(os.PRIO_PROCESS, 0) == 0  # this process keeps its own
+def _arm_probes(directory):
+    import atexit
+    import builtins
+    atexit.register(Path(directory, f"atexit-{os.getpid()}").write_text, "atexit")
+    builtins._misalign_probe = _Probe(str(Path(directory, f"teardown-{os.getpid()}")))
+    return os.getpid()
+
+
+def _exit_probes(directory, cluster):
+    """Which of the probes' files a closed worker process left: its atexit handler's,
+    its teardown's. ``cluster``: a started misalign ``Cluster`` or plain LocalCluster."""
+    client = getattr(cluster, "client", None)
+    if client is None:
+        from distributed import Client
+        client = Client(cluster, set_as_default=False)
+    client.wait_for_workers(1)
+    (pid,) = client.run(_arm_probes, str(directory)).values()
+    if isinstance(cluster, Cluster):
         cluster.close_in_background()
-    finally:
         cluster.close()
-    # close() returned only once the background close had stopped every worker.
-    assert not any(_alive(pid) for pid in pids)
-    assert cluster.client is None and cluster.cluster is None
+        assert cluster.client is None and cluster.cluster is None
+    else:
+        client.close()
+        cluster.close()
+    return sorted(path.name.replace(f"-{pid}", "") for path in directory.iterdir())
+
+
+def test_a_closed_worker_runs_its_exit_handlers_but_skips_the_teardown(tmp_path):
+    for name in ("plain", "fast"):
+        (tmp_path / name).mkdir()
+    # Without the plugin the interpreter's teardown frees the probe; with it (every local
+    # cluster's workers have it), only the atexit handler ran, and close() returned
+    # once the process had gone.
+    from distributed import LocalCluster
+    plain = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                         host="127.0.0.1", dashboard_address=None)
+    assert _exit_probes(tmp_path / "plain", plain) == ["atexit", "teardown"]
+    assert _exit_probes(tmp_path / "fast", Cluster(workers=1).__enter__()) == ["atexit"]
 
 
 def _rows(context, cases):
