@@ -4,7 +4,9 @@ subject), on 1 and on 2 local worker processes in the same run.
 
 Printed: wall time on each (the whole study: cluster start, every case, tables and
 report), the ratio (target >= 1.7x on a 2-core machine), cases per second, and whether
-the 2-worker run is under 60 s; also that both runs wrote the same cases.parquet.
+the 2-worker run is under 60 s; also the ratio of the cases phase alone (the run's own
+``cases_s``: what the serial start and end take off the whole-study ratio) and that
+both runs wrote the same cases.parquet.
 The machine's load average is printed first: other processes on the two cores take
 their share of the ratio.
 
@@ -14,6 +16,7 @@ Run: python bench/bench_cohort.py [--subjects 25] [--duration-s 40] [--rate-hz 1
 
 import argparse
 import filecmp
+import math
 import os
 import shutil
 import sys
@@ -98,7 +101,7 @@ def main(argv=None):
             subjects=arguments.subjects, duration_s=arguments.duration_s,
             cycles=max(1, round(arguments.duration_s / 4.0)), rate_hz=arguments.rate_hz))
         study = load_study_file(study_path)
-        walls = {}
+        walls, cases_walls = {}, {}
         for repeat in range(arguments.repeats):
             one, two = plain_process_capacity(study_path)
             print(f"plain processes, no Dask (200 passive_slider cases): 1 process "
@@ -111,6 +114,8 @@ def main(argv=None):
                 run = run_cohort_study(study, out, workers=workers, progress_stream=sys.stderr)
                 wall = time.perf_counter() - start
                 walls[workers] = min(wall, walls.get(workers, wall))
+                cases_walls[workers] = min(run.phases["cases_s"],
+                                           cases_walls.get(workers, math.inf))
                 print(f"{workers} worker(s): {len(run.rows)} cases in {wall:.1f} s, "
                       f"{len(run.rows) / wall:.1f} cases/s; phases "
                       + ", ".join(f"{k} {v:.1f}" for k, v in run.phases.items()))
@@ -121,6 +126,9 @@ def main(argv=None):
             ratio = walls[1] / walls[2]
             print(f"speed-up 2 vs 1 workers: {ratio:.2f}x   target >= 1.7: "
                   f"{'PASS' if ratio >= 1.7 else 'MISS'}")
+            print(f"cases phase alone, best of {arguments.repeats}: 1 worker "
+                  f"{cases_walls[1]:.1f} s, 2 workers {cases_walls[2]:.1f} s: "
+                  f"{cases_walls[1] / cases_walls[2]:.2f}x")
             print(f"2 workers under 60 s: {'PASS' if walls[2] < 60 else 'MISS'} "
                   f"({walls[2]:.1f} s)")
             same = filecmp.cmp(work / "out-1" / "cases.parquet", work / "out-2" / "cases.parquet",
