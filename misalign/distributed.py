@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 
 # Each worker runs one case at a time on one core: the compiled kernels' own thread pool
@@ -30,9 +31,23 @@ import time
 WORKER_ENVIRONMENT = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
                       "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
-# Dask settings of the local cluster's workers (a remote cluster's are its own: start its
-# workers with DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False for the same effect).
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+# Dask settings of the local cluster: its scheduler and nannies (in this process) and
+# its workers (a remote cluster's are its own: start its workers with
+# DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False for the same effect).
+# * The workers' statistical profiler samples every task's stack from another thread:
+#   it doubled the time of a case on this engine.
+# * Every server's event-loop tick (20 ms by default: only the "event loop was
+#   unresponsive" diagnostic reads it), system monitor (500 ms: dashboard statistics)
+#   and memory monitor (100 ms) are periodic callbacks on the same cores as the cases:
+#   during 1250 quasi-static cases on 2 workers they took 0.6 s of CPU in this process
+#   and 0.3 s in each worker, a few per cent of a 7 s run, and of the 2-worker speed-up.
+#   At 0.5 s / 2 s / 0.5 s they cost a third of that (measured on an idle cluster:
+#   0.38 -> 0.12 s of CPU per 10 s here, 0.17 -> 0.05 s per worker) and still notice a
+#   stuck loop or a worker over its memory limit within a second.
+CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+                  "distributed.admin.tick.interval": "500ms",
+                  "distributed.admin.system-monitor.interval": "2s",
+                  "distributed.worker.memory.monitor-interval": "500ms"}
 
 
 # How long to wait for a scheduler to answer, or for the first worker to join (s).
@@ -86,6 +101,7 @@ class Cluster:
         self.scheduler = scheduler
         self.timeout_s = CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
         self.client = self.cluster = None
+        self._closing = None
 
     def __enter__(self):
         from distributed import Client, LocalCluster
@@ -95,14 +111,14 @@ class Cluster:
                                      set_as_default=False)
             else:
                 import dask
-                # The workers' statistical profiler samples every task's stack from
-                # another thread: it doubled the time of a case on this engine.
-                with dask.config.set(WORKER_CONFIG):
+                with dask.config.set(CLUSTER_CONFIG):
                     self.cluster = LocalCluster(
                         n_workers=self.workers or 1, threads_per_worker=1, processes=True,
                         host="127.0.0.1", dashboard_address=None, silence_logs=50,
                         env=WORKER_ENVIRONMENT)
                 self.client = Client(self.cluster, set_as_default=False)
+                from misalign.worker_exit import FastExit
+                self.client.register_plugin(FastExit())
         except (OSError, TimeoutError) as error:
             self.close()
             where = f"scheduler {self.scheduler}" if self.scheduler else "a local cluster"
@@ -114,7 +130,22 @@ class Cluster:
         self.close()
         return False
 
+    def close_in_background(self):
+        """Start closing on a thread and return at once; ``close()`` (leaving the
+        ``with``) waits for it: the caller writes its tables and report meanwhile
+        instead of after the workers have stopped (``misalign.worker_exit``)."""
+        if self._closing is None:
+            self._closing = threading.Thread(target=self._close_now, daemon=True,
+                                             name="misalign-cluster-close")
+            self._closing.start()
+
     def close(self):
+        closing, self._closing = self._closing, None
+        if closing is not None:
+            closing.join()
+        self._close_now()
+
+    def _close_now(self):
         for thing in (self.client, self.cluster):
             if thing is not None:
                 try:
