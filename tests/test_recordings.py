@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from misalign.trajectory import (Trajectory, TrajectoryError, load_trajectory,
@@ -413,17 +413,46 @@ def test_the_columnar_reader_gives_the_careful_readers_numbers_bit_for_bit(
     assert list(fast.line_numbers) == careful.line_numbers
 
 
-@given(body=st.lists(st.sampled_from([b"1", b",", b".", b"-", b" ", b"\t", b"#", b"\r", b"\n"]),
-                     max_size=60).map(b"".join))
-@settings(max_examples=500, deadline=None)
-def test_the_quick_blank_line_scan_agrees_with_the_line_by_line_one(body):
-    """The columnar reader's pre-scan for comment or blank lines among the rows (which
-    would shift its row numbers) says what the line-by-line regular expression says."""
-    import re
+@given(lines=st.lists(st.sampled_from(["row", "row", "row", "", "  ", "\t", "# note", " # note",
+                                       "# a,0.5,1,2"]),
+                     min_size=1, max_size=12),
+       trailing=st.sampled_from(["", "\n", "\n\n", " \n"]),
+       line_end=st.sampled_from(["\n", "\r\n"]), note_column=st.booleans())
+@example(lines=["row", "", "row", "row"], trailing="", line_end="\n", note_column=False)
+@example(lines=["row", "# a,0.5,1,2", "row"], trailing="\n", line_end="\n", note_column=True)
+@FILE_EXAMPLES
+def test_comment_and_blank_lines_read_as_the_careful_reader_reads_them(
+        tmp_path, lines, trailing, line_end, note_column):
+    """Among the rows, a comment or blank line would shift the columnar reader's row
+    numbers: it must leave such files to the careful reader (or read them to the same
+    numbers and line numbers), and trailing blank lines end the file for both. With an
+    unused first column, a comment line with as many cells as a row parses as one."""
+    import misalign.trajectory.reading as reading
+    rows = iter(motion_rows(0.0, 0.2))
+    prefix = "n," if note_column else ""
+    text = line_end.join([prefix + "time_s,rud_deg,fe_deg"]
+                         + [prefix + ",".join(next(rows)) if line == "row" else line
+                            for line in lines])
+    path = tmp_path / "mixed.csv"
+    path.write_bytes((text + line_end + trailing).encode())
 
-    from misalign.trajectory.columnar import _comment_or_blank_lines
-    expected = re.search(rb"\n[ \t]*(#|\r?\n)", b"\n" + body.rstrip()) is not None
-    assert _comment_or_blank_lines(body) == expected
+    def read(threshold):
+        reading.COLUMNAR_MIN_BYTES, saved = threshold, reading.COLUMNAR_MIN_BYTES
+        try:
+            return read_recording(path, "mixed.csv", columns=None, a4_mm=None,
+                                  sensor_origin_mm=None, report_note=lambda note: None)
+        except TrajectoryError as error:
+            return str(error)
+        finally:
+            reading.COLUMNAR_MIN_BYTES = saved
+
+    fast, careful = read(0), read(1 << 40)
+    if isinstance(careful, str):
+        assert fast == careful
+        return
+    for name in ("time_s", "rud_rad", "fe_rad"):
+        assert getattr(fast, name).tobytes() == getattr(careful, name).tobytes(), name
+    assert list(fast.line_numbers) == list(careful.line_numbers)
 
 
 def test_the_careful_reader_names_the_cell_the_columnar_reader_could_not_take(tmp_path):

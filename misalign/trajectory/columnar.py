@@ -22,7 +22,6 @@ and column. Same file, same numbers bit for bit on either path:
 from __future__ import annotations
 
 import decimal
-import io
 import re
 from pathlib import Path
 
@@ -97,17 +96,25 @@ def _arrow_errors_fall_back(function, *arguments):
         raise ColumnarUnavailable("pyarrow could not convert a column") from None
 
 
+# A comment or blank line among the rows, at the line break before it.
+_COMMENT_OR_BLANK_LINE = re.compile(rb"\n[ \t]*(#|\r?\n)")
+_WHITESPACE = b" \t\n\r\x0b\x0c"  # what bytes.strip() strips
+
+
 def columnar_columns(path: Path, name: str):
-    """(header cells, ColumnarColumns) of a plain CSV, or raise ColumnarUnavailable."""
+    """(header cells, ColumnarColumns) of a plain CSV, or raise ColumnarUnavailable.
+
+    The file's bytes are scanned in place (no copies of a long file's body): a comment
+    line among the rows is looked for only where a "#" is, and a blank line shows as a
+    row count below the body's line count (pyarrow skips blank lines)."""
     try:
         data = Path(path).read_bytes()
     except OSError:
         raise ColumnarUnavailable("unreadable") from None
-    if data.startswith(b"\xef\xbb\xbf"):
-        data = data[3:]
+    position = 3 if data.startswith(b"\xef\xbb\xbf") else 0
     if b'"' in data or (b"\r" in data and data.count(b"\r") != data.count(b"\r\n")):
         raise ColumnarUnavailable("quotes or lone carriage returns")
-    line_number, position = 0, 0
+    line_number = 0
     while True:
         end = data.find(b"\n", position)
         end = len(data) if end < 0 else end
@@ -118,10 +125,15 @@ def columnar_columns(path: Path, name: str):
         if end >= len(data):
             raise ColumnarUnavailable("no header")
         position = end + 1
-    body = data[end + 1:]
+    body_start, body_stop = end + 1, len(data)
+    while body_stop > body_start and data[body_stop - 1] in _WHITESPACE:
+        body_stop -= 1  # trailing blank lines end the file; they are no rows
+    if body_stop <= body_start:
+        raise ColumnarUnavailable("no rows")
     # Comment or blank lines among the rows would shift the row numbers.
-    if _comment_or_blank_lines(body):
-        raise ColumnarUnavailable("comment or blank lines among the rows")
+    if (data.find(b"#", body_start, body_stop) >= 0
+            and _COMMENT_OR_BLANK_LINE.search(data, end, body_stop)):
+        raise ColumnarUnavailable("comment lines among the rows")
     try:
         header = [cell.strip() for cell in line.decode("utf-8").split(",")]
     except UnicodeDecodeError:
@@ -131,30 +143,16 @@ def columnar_columns(path: Path, name: str):
     names = [f"c{index}" for index in range(len(header))]
     try:
         table = pyarrow.csv.read_csv(
-            io.BytesIO(body),
+            pyarrow.BufferReader(pyarrow.py_buffer(memoryview(data)[body_start:body_stop])),
             read_options=pyarrow.csv.ReadOptions(column_names=names),
             convert_options=pyarrow.csv.ConvertOptions(
                 column_types={column: pyarrow.string() for column in names},
                 strings_can_be_null=False, quoted_strings_can_be_null=False))
     except (pyarrow.ArrowInvalid, pyarrow.ArrowException):
         raise ColumnarUnavailable("not a plain CSV") from None
-    if table.num_rows == 0:
-        raise ColumnarUnavailable("no rows")
+    if table.num_rows != data.count(b"\n", body_start, body_stop) + 1:
+        raise ColumnarUnavailable("blank lines among the rows")
     return header, ColumnarColumns(name, table, line_number)
-
-
-# Byte pairs one of which every comment or blank line among the rows contains.
-_NEAR_BLANK = (b"#", b"\n\n", b"\n\r\n", b" \n", b"\t\n", b" \r\n", b"\t\r\n")
-
-
-def _comment_or_blank_lines(body: bytes) -> bool:
-    """Whether a line of ``body`` (ignoring trailing blank lines) is blank, white space
-    or a comment: a few substring scans first (fast), the regular expression, which
-    visits every line break, only when one of them could be such a line."""
-    text = b"\n" + body.rstrip()
-    if not any(pattern in text for pattern in _NEAR_BLANK):
-        return False
-    return re.search(rb"\n[ \t]*(#|\r?\n)", text) is not None
 
 
 class ColumnarColumns:
