@@ -28,8 +28,8 @@ from misalign.motion import WristMotion, wrist_motion
 from misalign.readout import Loads, read_loads
 from misalign.segments import evaluate_by_segment, recording_columns, with_segment_rates
 from misalign.settings import SettingsError, StudySettings, validate
-from misalign.trajectory import (Trajectory, TrajectoryError, default_trajectory_path,
-                                 load_trajectory, parse_column_mapping)
+from misalign.study_trajectory import StudyError, TrajectoryAhead, load_study_trajectory
+from misalign.trajectory import Trajectory, TrajectoryError
 
 # What the user must know when a study runs on the paper's printed regression.
 PAPER_READING_NOTES = {
@@ -38,10 +38,6 @@ PAPER_READING_NOTES = {
         "(flexion-positive, Table I) it has a pole inside the protocol range and rises "
         "with flexion, against the paper's own text (see README)",
 }
-
-
-class StudyError(ValueError):
-    """Bad input to a study; the message is one line naming the file, row or field."""
 
 
 @dataclass
@@ -111,24 +107,6 @@ def selected_d2_models(selection: str):
     if not names:
         raise StudyError(f"no d2 model in {selection!r}")
     return list(dict.fromkeys(names))
-
-
-def load_study_trajectory(settings: StudySettings, report=None) -> Trajectory:
-    path = settings.trajectory or default_trajectory_path()
-    columns = parse_column_mapping(settings.columns) if settings.columns else None
-    recording = settings.recording
-    try:
-        return load_trajectory(path, columns=columns, sample_rate_hz=settings.sample_rate_hz,
-                               neutral_calibration_s=settings.neutral_calibration_s,
-                               max_gap_s=recording.max_gap_s, on_gap=recording.on_gap,
-                               min_segment_s=recording.min_segment_s,
-                               start_s=recording.start_s, end_s=recording.end_s,
-                               neutral_from=recording.neutral_from,
-                               lowpass_hz=settings.lowpass_hz,
-                               a4_mm=settings.anthropometry.a4_mm,
-                               sensor_origin_mm=settings.sensor_origin_mm, report=report)
-    except TrajectoryError as error:
-        raise StudyError(str(error)) from None
 
 
 def prepare_motion(settings: StudySettings, trajectory: Trajectory, d2_model_name=None,
@@ -233,8 +211,12 @@ def _refuse_non_finite(design, level, motion, loads, metrics):
                                   "finite; check the settings for values out of physical range")
 
 
-def run_study(settings: StudySettings, report=None, *, fallback=False) -> list:
+def run_study(settings: StudySettings, report=None, *, fallback=False,
+              trajectory_ahead: TrajectoryAhead | None = None) -> list:
     """Every selected design x d2 model on the study's trajectory; a list of StudyRun.
+
+    ``trajectory_ahead``: the same settings' recording already loading on a thread
+    (misalign.study_trajectory), taken where this would load it.
 
     A design with passive degrees of freedom asked for the kinematic level runs at the
     quasi-static level instead (with a note) in a comparison or when ``fallback``; a
@@ -261,7 +243,13 @@ def run_study(settings: StudySettings, report=None, *, fallback=False) -> list:
         raise StudyError(f"level kinematic needs every degree of freedom prescribed; "
                          f"{passive[0].name} has {passive_description(system)} "
                          "(use --level quasi-static or dynamic)")
-    trajectory = load_study_trajectory(settings, report=report)
+    if trajectory_ahead is not None:
+        # numba's one-time set-up meanwhile, on this core (the read releases the GIL).
+        from misalign.tree_kernels import load_compiled_kernels
+        load_compiled_kernels()
+        trajectory = trajectory_ahead.take(report)
+    else:
+        trajectory = load_study_trajectory(settings, report=report)
     if trajectory.d2_mm is None:
         d2_names = usable_d2_models(settings, trajectory, d2_names,
                                     skip_unusable=settings.d2_model.strip() == "all",

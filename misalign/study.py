@@ -132,7 +132,22 @@ def _one_case_asked(arguments) -> bool:
             and (arguments.d2_model is None or single(arguments.d2_model)))
 
 
+def _trajectory_ahead(arguments):
+    """A long recording's load started on a thread (misalign.study_trajectory) while
+    the engine is imported, when the flags give usable settings; otherwise None (the
+    study's own parse of the flags below names what is wrong)."""
+    from misalign.study_trajectory import TrajectoryAhead, worth_loading_ahead
+    if arguments.design is None and not arguments.config:
+        return None
+    try:
+        settings = settings_from_arguments(arguments)
+    except Exception:
+        return None
+    return TrajectoryAhead(settings) if worth_loading_ahead(settings) else None
+
+
 def _study(parser, arguments, plotter):
+    ahead = _trajectory_ahead(arguments)
     # The library (hence numba) is imported only here: a study file's client must not
     # hold numba before its cluster starts (misalign.study_command).
     from misalign.runner import INPUT_ERRORS, format_metrics, run_study, write_study
@@ -159,7 +174,9 @@ def _study(parser, arguments, plotter):
                                png=arguments.png)
         check_frame_time(arguments.time)
         check_port_number(arguments.port)
-        runs = run_study(settings, report=notice)
+        if ahead is not None and ahead.settings != settings:
+            ahead = None  # the config file changed between the two reads: load again
+        runs = run_study(settings, report=notice, trajectory_ahead=ahead)
         check_frame_time(arguments.time, runs)
     except INPUT_ERRORS as error:
         print(f"{parser.prog}: error: {one_line(error)}", file=sys.stderr)

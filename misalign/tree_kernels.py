@@ -15,6 +15,7 @@ balance); this module re-exports what the engine calls and holds ``fill_columns`
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit, prange
 
 from misalign.tree_kinematics import (BLOCK, CHUNKS, FLOATING, PRISMATIC, REVOLUTE, WELD,
@@ -23,7 +24,7 @@ from misalign.tree_math import fast, rotation_vector_to_quaternion
 from misalign.tree_statics import quasi_static_balance
 
 __all__ = ["BLOCK", "CHUNKS", "FLOATING", "PRISMATIC", "REVOLUTE", "WELD", "evaluate_states",
-           "fast", "fill_columns", "frame_poses", "quasi_static_balance",
+           "fast", "fill_columns", "frame_poses", "load_compiled_kernels", "quasi_static_balance",
            "rotation_vector_to_quaternion"]
 
 
@@ -36,3 +37,15 @@ def fill_columns(out, default_row, sources, columns, scales):
             out[i, j] = default_row[j]
         for k in range(len(sources)):
             out[i, columns[k]] = sources[k][i] * scales[k]
+
+
+@njit(cache=True)
+def _first_value(values):
+    return values[0]
+
+
+def load_compiled_kernels():
+    """Load numba's type and target registries now (about 0.3 s, once per process, at
+    the first call of any compiled function) through a one-line kernel of fixed
+    signature: the study calls it while a long recording loads on a thread."""
+    _first_value(np.zeros(1))

@@ -687,3 +687,44 @@ def test_the_reader_is_chosen_by_size(tmp_path):
                               sensor_origin_mm=None, report_note=lambda note: None)
     assert not isinstance(read(small).line_numbers, range)
     assert isinstance(read(big).line_numbers, range)
+
+
+def _long_recording(path: Path, *, bad_row=None) -> Path:
+    """Over 1 MiB (the columnar reader's, so loaded ahead on a thread), with a gap at
+    200 s (a segment note) and optionally a cell that is not a number."""
+    rows = motion_rows(0.0, 200.0) + motion_rows(201.0, 450.0, phase=0.5)
+    if bad_row is not None:
+        rows[bad_row] = (rows[bad_row][0], "twelve", rows[bad_row][2])
+    write_rows(path, ["time_s", "rud_deg", "fe_deg"], rows)
+    assert path.stat().st_size >= (1 << 20)
+    return path
+
+
+@pytest.mark.parametrize("bad_row", [None, 30_000])
+def test_a_recording_loaded_ahead_gives_the_plain_loads_outputs_notes_and_errors(
+        tmp_path, monkeypatch, bad_row):
+    """A long recording is read on a thread while the engine loads: the same outputs
+    byte for byte, the same notes in the same order, the same one-line error."""
+    import misalign.study
+    import misalign.study_trajectory
+    recording = _long_recording(tmp_path / "long.csv", bad_row=bad_row)
+    started = []
+    monkeypatch.setattr(misalign.study_trajectory.TrajectoryAhead, "__init__", (
+        lambda original: lambda self, settings: (started.append(settings),
+                                                 original(self, settings))[-1])(
+        misalign.study_trajectory.TrajectoryAhead.__init__))
+    common = ["--design", "fixed_axis", "--trajectory", recording]
+    ahead = run_study_command([*common, "--out", tmp_path / "ahead"])
+    assert len(started) == 1  # it did load ahead
+    monkeypatch.setattr(misalign.study, "_trajectory_ahead", lambda arguments: None)
+    plain = run_study_command([*common, "--out", tmp_path / "plain"])
+    assert ahead == tuple(part if isinstance(part, int) else part.replace("plain", "ahead")
+                          for part in plain)  # "wrote DIR/..." names its own directory
+    if bad_row is None:
+        assert ahead[0] == 0 and "2 segment(s) kept" in ahead[2], ahead[2]
+        for name in ("timeseries.csv", "summary.json", "motion.mot", "strap_loads.png"):
+            assert ((tmp_path / "ahead" / name).read_bytes()
+                    == (tmp_path / "plain" / name).read_bytes()), name
+    else:
+        assert ahead[0] == 2
+        one_line(ahead[2].strip(), f"row {bad_row + 2} column rud_deg: not a number 'twelve'")
