@@ -128,14 +128,34 @@ def _column_type(values):
 def arrow_table(rows):
     import pyarrow as pa
     names = columns_of(rows)
-    arrays = []
-    for name in names:
-        values = [row.get(name) for row in rows]
-        kind = _column_type(values)
-        if kind == pa.float64():
-            values = [None if v is None else float(v) for v in values]
-        arrays.append(pa.array(values, type=kind))
-    return pa.table(arrays, names=names)
+    arrays = [_arrow_array([row.get(name) for row in rows]) for name in names]
+    return pa.Table.from_arrays(arrays, names=names)
+
+
+def _arrow_array(values):
+    """A nullable pyarrow array of the column's type (``_column_type``; None is null),
+    built from its buffers: pyarrow.array() on Python values imports pandas (0.3 s of
+    every study file's run, for a few thousand rows)."""
+    import numpy as np
+    import pyarrow as pa
+    kind = _column_type(values)
+    valid = np.array([v is not None for v in values], dtype=bool)
+    validity = pa.py_buffer(np.packbits(valid, bitorder="little"))
+    nulls = int(len(values) - valid.sum())
+    if kind == pa.string():
+        encoded = [b"" if v is None else v.encode("utf-8") for v in values]
+        offsets = np.zeros(len(values) + 1, dtype=np.int32)
+        np.cumsum([len(text) for text in encoded], out=offsets[1:])
+        return pa.Array.from_buffers(kind, len(values), [validity, pa.py_buffer(offsets),
+                                                         pa.py_buffer(b"".join(encoded))],
+                                     null_count=nulls)
+    if kind == pa.bool_():
+        data = np.packbits(np.array([bool(v) for v in values], dtype=bool), bitorder="little")
+    else:
+        dtype = np.int64 if kind == pa.int64() else np.float64
+        data = np.array([0 if v is None else v for v in values], dtype=dtype)
+    return pa.Array.from_buffers(kind, len(values), [validity, pa.py_buffer(data)],
+                                 null_count=nulls)
 
 
 def csv_text(rows) -> str:

@@ -83,26 +83,27 @@ def _by_design(study, rows):
 
 
 def _png(figure):
-    from matplotlib import pyplot
     buffer = io.BytesIO()
     figure.tight_layout()
     figure.savefig(buffer, format="png", dpi=90, metadata={"Software": None})
-    pyplot.close(figure)
     return buffer.getvalue()
 
 
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    from matplotlib import pyplot
-    return pyplot
+def _figure(rows=1, columns=1, **options):
+    """(figure, axes) on an Agg canvas, without pyplot: its import and figure manager
+    cost a study's report about 0.2 s, and nothing here is shown on a screen."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    squeeze = options.pop("squeeze", True)
+    figure = Figure(**options)
+    FigureCanvasAgg(figure)
+    return figure, figure.subplots(rows, columns, squeeze=squeeze)
 
 
 def distributions_png(study, rows):
-    pyplot = _pyplot()
     groups = _by_design(study, at_base(study, rows))
     names = [name for name, group in groups.items() if group]
-    figure, axes = pyplot.subplots(1, 2, figsize=(11, 4.5))
+    figure, axes = _figure(1, 2, figsize=(11, 4.5))
     comfort = study.settings.comfort
     for ax, metric, title, line in (
             (axes[0], FORCE, "peak hand-strap force (N)", None),
@@ -122,9 +123,8 @@ def distributions_png(study, rows):
 def sweep_png(study, rows):
     if not study.sweep:
         return None
-    pyplot = _pyplot()
-    figure, axes = pyplot.subplots(2, len(study.sweep), figsize=(5.5 * len(study.sweep), 8.4),
-                                   squeeze=False)
+    figure, axes = _figure(2, len(study.sweep), figsize=(5.5 * len(study.sweep), 8.4),
+                           squeeze=False)
     comfort = study.settings.comfort
     for column, axis in enumerate(study.sweep):
         ax, share = axes[0][column], axes[1][column]
@@ -167,9 +167,8 @@ def threshold_fractions(study, group):
 
 
 def comfort_png(study, rows):
-    pyplot = _pyplot()
     groups = {k: v for k, v in _by_design(study, at_base(study, rows)).items() if v}
-    figure, ax = pyplot.subplots(figsize=(10, 4.2))
+    figure, ax = _figure(figsize=(10, 4.2))
     names = list(groups)
     fractions = {name: threshold_fractions(study, group) for name, group in groups.items()}
     labels = list(next(iter(fractions.values()))) if fractions else []

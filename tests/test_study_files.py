@@ -530,3 +530,41 @@ def test_the_study_command_module_does_not_import_numba():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             check=True)
     assert result.stdout.strip() == "[]", result.stdout
+
+
+def _cells(kind):
+    from hypothesis import strategies as st
+    values = {"text": st.text(max_size=6), "flag": st.booleans(),
+              "count": st.integers(min_value=-2**62, max_value=2**62),
+              "number": st.one_of(st.floats(allow_nan=False), st.integers(-5, 5))}[kind]
+    return st.one_of(st.none(), values)
+
+
+def test_the_case_tables_columns_are_pyarrows_own_arrays():
+    """The tidy table's columns are built from buffers (pyarrow.array() on Python values
+    imports pandas): for every column type, nulls anywhere, the same table as
+    pyarrow.array() builds, and so the same Parquet."""
+    from hypothesis import given, settings, strategies as st
+
+    import pyarrow as pa
+
+    from misalign.case_table import _column_type, arrow_table
+
+    kinds = st.lists(st.sampled_from(["text", "flag", "count", "number"]), min_size=1,
+                     max_size=4)
+
+    @given(data=st.data(), kinds=kinds, count=st.integers(min_value=1, max_value=12))
+    @settings(max_examples=150, deadline=None)
+    def check(data, kinds, count):
+        rows = [{f"c{k}": data.draw(_cells(kind)) for k, kind in enumerate(kinds)}
+                for _ in range(count)]
+        table = arrow_table(rows)
+        table.validate(full=True)
+        for name in table.column_names:
+            values = [row.get(name) for row in rows]
+            kind = _column_type(values)
+            if kind == pa.float64():
+                values = [None if v is None else float(v) for v in values]
+            assert table.column(name).combine_chunks().equals(pa.array(values, type=kind))
+
+    check()
