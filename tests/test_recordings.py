@@ -390,8 +390,8 @@ def test_the_columnar_reader_gives_the_careful_readers_numbers_bit_for_bit(
         tmp_path, monkeypatch, cells, start, step, block):
     import decimal
 
-    import misalign.trajectory.columnar as columnar
-    monkeypatch.setattr(columnar, "BLOCK_ELEMENTS", block)
+    import misalign.blocks as blocks
+    monkeypatch.setattr(blocks, "BLOCK_ELEMENTS", block)
     # Fixed-point text ("0E-18" would be exponent notation, the careful reader's alone).
     times = [format(decimal.Decimal(start) + k * decimal.Decimal(step), "f")
              for k in range(len(cells))]

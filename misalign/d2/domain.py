@@ -31,6 +31,7 @@ import math
 import numpy as np
 
 from misalign import wrist
+from misalign.blocks import in_blocks
 from misalign.d2.interface import _broadcast_angles, _raise_if_not_finite
 
 __all__ = ["D2Domain", "PLAUSIBLE_D2_MM", "PROTOCOL_FE_DEG", "PROTOCOL_RUD_BAND_DEG",
@@ -312,8 +313,9 @@ def conditioned_domain(model, region, *, min_denominator=CONDITIONING_MIN_DENOMI
     u = np.linspace(0.0, 1.0, m)
     rud_grid = lo_r[:, None] + (hi_r - lo_r)[:, None] * u[None, :]
     fe_grid = np.broadcast_to(fe_nodes[:, None], rud_grid.shape)
-    ok = _well_conditioned(model, np.radians(rud_grid), np.radians(fe_grid),
-                           min_denominator, max_gradient_mm_per_deg, plausible_mm)
+    ok = in_blocks(lambda rud, fe: _well_conditioned(model, rud, fe, min_denominator,
+                                                     max_gradient_mm_per_deg, plausible_mm),
+                   np.radians(rud_grid), np.radians(fe_grid))
     # Start at the node whose longest run is longest; from there follow, node by node
     # in both directions, the run that overlaps the previous node's most (so the
     # region stays one connected piece and never jumps across a pole or valley);

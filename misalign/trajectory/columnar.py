@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from misalign.blocks import in_blocks
 from misalign.trajectory.units import _DECIMAL_CONTEXT, _RAD_PER_DEG_DECIMAL
 
 __all__ = ["ColumnarUnavailable", "columnar_columns", "ColumnarColumns"]
@@ -303,24 +304,6 @@ class ColumnarColumns:
                 result[position] = abs(float(_DECIMAL_CONTEXT.multiply(
                     decimal.Decimal(texts[int(position)].as_py()), _RAD_PER_DEG_DECIMAL)))
         return np.where(negative, -result, result)
-
-
-# Elements per block of the element-wise arithmetic: its dozen temporaries then stay in
-# the cache (a 720,001-row column's whole-array temporaries, 5.8 MB each, made the
-# same arithmetic 4-10x slower, much of it in page faults).
-BLOCK_ELEMENTS = 32_768
-
-
-def in_blocks(function, *arrays):
-    """``function(*arrays)`` computed on blocks of ``BLOCK_ELEMENTS`` elements and
-    joined: the same values for an element-wise ``function`` returning a tuple of
-    arrays, without whole-column temporaries."""
-    count = len(arrays[0])
-    if count <= BLOCK_ELEMENTS:
-        return function(*arrays)
-    pieces = [function(*(array[start:start + BLOCK_ELEMENTS] for array in arrays))
-              for start in range(0, count, BLOCK_ELEMENTS)]
-    return tuple(np.concatenate(parts) for parts in zip(*pieces))
 
 
 def _rounded_radians(mantissa, power):
