@@ -132,25 +132,15 @@ def _one_case_asked(arguments) -> bool:
             and (arguments.d2_model is None or single(arguments.d2_model)))
 
 
-def _trajectory_ahead(arguments):
-    """A long recording's load started on a thread (misalign.study_trajectory) while
-    the engine is imported, when the flags give usable settings; otherwise None (the
-    study's own parse of the flags below names what is wrong)."""
-    from misalign.study_trajectory import TrajectoryAhead, worth_loading_ahead
-    if arguments.design is None and not arguments.config:
-        return None
-    try:
-        settings = settings_from_arguments(arguments)
-    except Exception:
-        return None
-    return TrajectoryAhead(settings) if worth_loading_ahead(settings) else None
+def _input_errors():
+    """The library's bad-input errors, imported when one is raised: the library (hence
+    numba) loads only after a long recording has started loading on a thread."""
+    from misalign.runner import INPUT_ERRORS
+    return INPUT_ERRORS
 
 
 def _study(parser, arguments, plotter):
-    ahead = _trajectory_ahead(arguments)
-    # The library (hence numba) is imported only here: a study file's client must not
-    # hold numba before its cluster starts (misalign.study_command).
-    from misalign.runner import INPUT_ERRORS, format_metrics, run_study, write_study
+    from misalign.study_trajectory import TrajectoryAhead, worth_loading_ahead
     notice = reporter(parser.prog)
     if arguments.design == "list":
         print(design_list())
@@ -160,6 +150,12 @@ def _study(parser, arguments, plotter):
         if arguments.design is None and not arguments.config:
             raise ValueError("--design is required (--design list shows them)")
         settings = settings_from_arguments(arguments)
+        # A long recording is read on a thread (misalign.study_trajectory) while the
+        # engine is imported and set up.
+        ahead = TrajectoryAhead(settings) if worth_loading_ahead(settings) else None
+        # The library (hence numba) is imported only here: a study file's client must
+        # not hold numba before its cluster starts (misalign.study_command).
+        from misalign.runner import run_study
         if arguments.out:
             # An unusable destination is refused before the study runs, not after.
             from misalign.report import check_output_directory
@@ -174,13 +170,12 @@ def _study(parser, arguments, plotter):
                                png=arguments.png)
         check_frame_time(arguments.time)
         check_port_number(arguments.port)
-        if ahead is not None and ahead.settings != settings:
-            ahead = None  # the config file changed between the two reads: load again
         runs = run_study(settings, report=notice, trajectory_ahead=ahead)
         check_frame_time(arguments.time, runs)
-    except INPUT_ERRORS as error:
+    except _input_errors() as error:
         print(f"{parser.prog}: error: {one_line(error)}", file=sys.stderr)
         return 2
+    from misalign.runner import format_metrics, write_study
     out_dir = Path(arguments.out) if arguments.out else default_out_dir(settings, runs)
     if len(runs) == 1:
         write_study(runs[0], out_dir, plotter=plotter)

@@ -13,11 +13,10 @@ would give them.
 from __future__ import annotations
 
 import threading
-from pathlib import Path
 
 from misalign.trajectory import (Trajectory, TrajectoryError, default_trajectory_path,
                                  load_trajectory, parse_column_mapping)
-from misalign.trajectory.reading import COLUMNAR_MIN_BYTES
+from misalign.trajectory.reading import columnar_candidate
 
 
 class StudyError(ValueError):
@@ -43,15 +42,9 @@ def load_study_trajectory(settings, report=None) -> Trajectory:
 
 
 def worth_loading_ahead(settings) -> bool:
-    """Whether the recording is long enough for the columnar reader (the careful
-    reader of a short one is pure Python: on a thread it would only take turns with
-    the imports)."""
-    if not settings.trajectory:
-        return False
-    try:
-        return Path(settings.trajectory).stat().st_size >= COLUMNAR_MIN_BYTES
-    except OSError:
-        return False  # the plain load names the problem
+    """Whether the recording goes to the columnar reader (the careful reader of a short
+    one is pure Python: on a thread it would only take turns with the imports)."""
+    return bool(settings.trajectory) and columnar_candidate(settings.trajectory)
 
 
 class TrajectoryAhead:

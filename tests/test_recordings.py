@@ -705,7 +705,6 @@ def test_a_recording_loaded_ahead_gives_the_plain_loads_outputs_notes_and_errors
         tmp_path, monkeypatch, bad_row):
     """A long recording is read on a thread while the engine loads: the same outputs
     byte for byte, the same notes in the same order, the same one-line error."""
-    import misalign.study
     import misalign.study_trajectory
     recording = _long_recording(tmp_path / "long.csv", bad_row=bad_row)
     started = []
@@ -716,7 +715,7 @@ def test_a_recording_loaded_ahead_gives_the_plain_loads_outputs_notes_and_errors
     common = ["--design", "fixed_axis", "--trajectory", recording]
     ahead = run_study_command([*common, "--out", tmp_path / "ahead"])
     assert len(started) == 1  # it did load ahead
-    monkeypatch.setattr(misalign.study, "_trajectory_ahead", lambda arguments: None)
+    monkeypatch.setattr(misalign.study_trajectory, "worth_loading_ahead", lambda settings: False)
     plain = run_study_command([*common, "--out", tmp_path / "plain"])
     assert ahead == tuple(part if isinstance(part, int) else part.replace("plain", "ahead")
                           for part in plain)  # "wrote DIR/..." names its own directory

@@ -348,11 +348,16 @@ class CarefulColumns:
 COLUMNAR_MIN_BYTES = 1 << 20
 
 
-def _size_bytes(path: Path) -> int:
+def columnar_candidate(path) -> bool:
+    """Whether the columnar reader is tried first: a CSV (not an OpenSim file) of at
+    least ``COLUMNAR_MIN_BYTES``."""
+    path = Path(path)
+    if path.suffix.lower() in OPENSIM_SUFFIXES:
+        return False
     try:
-        return path.stat().st_size
+        return path.stat().st_size >= COLUMNAR_MIN_BYTES
     except OSError:
-        return 0  # the careful reader names the problem
+        return False  # the careful reader names the problem
 
 
 def read_recording(path: Path, name: str, *, columns, a4_mm, sensor_origin_mm,
@@ -368,8 +373,7 @@ def read_recording(path: Path, name: str, *, columns, a4_mm, sensor_origin_mm,
     """
     mapping = _validated_mapping(columns)
     path = Path(path)
-    if (path.suffix.lower() not in OPENSIM_SUFFIXES
-            and _size_bytes(path) >= COLUMNAR_MIN_BYTES):
+    if columnar_candidate(path):
         from misalign.trajectory.columnar import ColumnarUnavailable, columnar_columns
         try:
             found = columnar_columns(path, name)
