@@ -44,10 +44,10 @@ subjects = {subjects}
 def _plain_share(study_path, start, stop, barrier, results):
     """One process's work in the plain-process baseline (no Dask)."""
     os.environ["NUMBA_NUM_THREADS"] = "1"
-    from misalign.case_run import evaluate_batch
-    from misalign.cases import grid_cases
-    from misalign.cohort_study import study_context
-    from misalign.study_file import load_study_file
+    from misalign.batch._case_run import evaluate_batch
+    from misalign.batch._cases import grid_cases
+    from misalign.batch._cohort_study import study_context
+    from misalign.batch._study_file import load_study_file
     study = load_study_file(study_path)
     cases = grid_cases(study)[start:stop]
     context = study_context(study, {})
@@ -91,8 +91,8 @@ def main(argv=None):
                         help="alternate 1- and 2-worker runs this many times and keep each "
                              "one's best: other jobs on the cores come and go")
     arguments = parser.parse_args(argv)
-    from misalign.cohort_study import run_cohort_study
-    from misalign.study_file import load_study_file
+    from misalign.batch._cohort_study import run_cohort_study
+    from misalign.batch._study_file import load_study_file
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     work = Path(tempfile.mkdtemp(prefix="bench-cohort-"))
     try:

@@ -20,15 +20,15 @@ import time
 
 import numpy as np
 
-from misalign import oracle
-from misalign.case import prepare_case
-from misalign.designs import DESIGNS
-from misalign.kinematic import evaluate_kinematic
-from misalign.quasistatic import solve_quasi_static
-from misalign.readout import read_loads
-from misalign.runner import load_study_trajectory, prepare_motion
-from misalign.settings import StudySettings
-from misalign.simulation import simulate
+from misalign.levels import _oracle as oracle
+from misalign.levels._evaluate import prepare_case
+from misalign.plant.designs import DESIGNS
+from misalign.levels._kinematic import evaluate_kinematic
+from misalign.levels._quasistatic import solve_quasi_static
+from misalign.levels._readout import read_loads
+from misalign.runs._runner import load_study_trajectory, prepare_motion
+from misalign.settings._study import StudySettings
+from misalign.levels._dynamic import simulate
 
 
 def best_of(function, repeats=3):

@@ -38,7 +38,7 @@ def write_long_recording(path: Path):
     """The protocol's motion repeated for an hour at 200 Hz, angles to a microdegree."""
     import pyarrow
     import pyarrow.csv
-    from misalign.protocol import ProtocolSettings, protocol_trajectory
+    from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
     time_s, rud_deg, fe_deg = protocol_trajectory(ProtocolSettings(
         duration_s=DURATION_S, cycles=int(DURATION_S / 4), sample_rate_hz=RATE_HZ))
     time_s = np.arange(time_s.size) / RATE_HZ  # the exact decimal grid k / 200
@@ -67,12 +67,12 @@ def best_wall_s(commands, repeats):
 def stages(path: Path, out: Path):
     """Seconds of each stage of the long study, in one process (imports excluded)."""
     import dataclasses
-    from misalign.designs import design_by_name
-    from misalign.report import timeseries_columns, write_csv, write_parquet
-    from misalign.strap_plot import plot_strap_loads
-    from misalign.runner import load_study_trajectory, run_case
-    from misalign.segments import recording_columns
-    from misalign.settings import StudySettings
+    from misalign.plant.designs import design_by_name
+    from misalign.runs._report import timeseries_columns, write_csv, write_parquet
+    from misalign.runs._strap_plot import plot_strap_loads
+    from misalign.runs._runner import load_study_trajectory, run_case
+    from misalign.levels._segments import recording_columns
+    from misalign.settings._study import StudySettings
     settings = dataclasses.replace(StudySettings(), trajectory=str(path))
     run_case(settings, design_by_name("fixed_axis"),
              load_study_trajectory(dataclasses.replace(settings, trajectory=None)))  # warm

@@ -59,9 +59,9 @@ def main():
     parser.add_argument("--no-png", action="store_true")
     arguments = parser.parse_args()
 
-    from misalign.runner import run_study
-    from misalign.settings import StudySettings
-    from misalign.viewer import Viewer
+    from misalign.runs._runner import run_study
+    from misalign.settings._study import StudySettings
+    from misalign.viewer._viewer import Viewer
 
     runs_one = run_study(StudySettings(design="fixed_axis"))
     runs_all = run_study(StudySettings(design="all"))

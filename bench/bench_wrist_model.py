@@ -1,7 +1,7 @@
 """Throughput of the improved wrist model against a Python loop and Drake.
 
 Samples per second at 1e6 samples of: full 4x4 forward kinematics
-(misalign.wrist.forward_kinematics), inverse kinematics, and d2 evaluation (the
+(misalign.wrist._chain.forward_kinematics), inverse kinematics, and d2 evaluation (the
 default published extension-positive law, pole-guarded) + fingertip position. Each
 is printed as a ratio against (i) a per-sample Python loop over the same functions
 (timed on 2e4 samples and scaled) and (ii) Drake's per-sample kinematics on a
@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from misalign import wrist
+from misalign.wrist import _chain as wrist
 from misalign.d2 import default_d2_model
 
 SAMPLES = 1_000_000
@@ -110,7 +110,7 @@ def main():
             plant.CalcRelativeTransform(context, world, fingertip)
 
     drake_per_sample = best_time(drake_fk, 1) / n
-    # Sanity: Drake agrees with misalign.wrist (positions in m vs mm).
+    # Sanity: Drake agrees with misalign.wrist._chain (positions in m vs mm).
     plant.SetPositions(context, q[123])
     X = plant.CalcRelativeTransform(context, world, fingertip).GetAsMatrix4()
     X[:3, 3] *= 1000.0

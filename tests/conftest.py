@@ -6,11 +6,11 @@ import os
 import numpy as np
 import pytest
 
-from misalign.case import prepare_case
-from misalign.designs import design_by_name
-from misalign.motion import wrist_motion
-from misalign.protocol import ProtocolSettings, protocol_trajectory
-from misalign.settings import StudySettings
+from misalign.levels._evaluate import prepare_case
+from misalign.plant.designs import design_by_name
+from misalign.trajectory.motion import wrist_motion
+from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
+from misalign.settings._study import StudySettings
 
 
 def linear_d2(rud_rad, fe_rad):
@@ -22,7 +22,7 @@ linear_d2.name = "linear-test-law"
 
 
 # Draw the study's plot in-process: only tests/test_plot_process.py starts the helper
-# (misalign.plot_process), instead of every in-process study of the suite.
+# (misalign.runs._plot_process), instead of every in-process study of the suite.
 os.environ["MISALIGN_PLOT_PROCESS"] = "0"
 
 

@@ -1,4 +1,4 @@
-"""Element-wise arithmetic in cache-sized blocks (misalign.blocks): the same values as
+"""Element-wise arithmetic in cache-sized blocks (misalign.util._blocks): the same values as
 on the whole arrays, for the helper itself and for the d2 law's domain of validity,
 which the study builds with it."""
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from misalign import blocks
-from misalign.blocks import in_blocks
+from misalign.util import _blocks as blocks
+from misalign.util._blocks import in_blocks
 
 
 def _pair(x, y):

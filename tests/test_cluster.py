@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from misalign import case_run
-from misalign.distributed import CLUSTER_CONFIG, Cluster
+from misalign.batch import _case_run as case_run
+from misalign.batch._distributed import CLUSTER_CONFIG, Cluster
 
 STUDY = """
 name = "cluster"
@@ -102,10 +102,10 @@ def _rows(context, cases):
 
 
 def test_the_workers_d2_models_carry_their_domain_and_give_the_same_rows():
-    from misalign.cases import grid_cases
-    from misalign.cohort_study import study_context, with_d2_models
+    from misalign.batch._cases import grid_cases
+    from misalign.batch._cohort_study import study_context, with_d2_models
     from misalign.d2.domain import D2Domain
-    from misalign.study_file import parse_study
+    from misalign.batch._study_file import parse_study
     study = parse_study(tomllib.loads(STUDY), Path("cluster.toml"))
     plain = study_context(study, {})
     # As a worker receives it: pickled, the domain computed in this process.

@@ -7,7 +7,9 @@ import sys
 import numpy as np
 import pytest
 
-from misalign import cohort, d2
+from misalign import d2
+
+from misalign.trajectory import cohort
 from misalign.d2.models import PolynomialD2
 
 ROTATION_NOISE = cohort.CohortSettings().rotation_noise_per_entry

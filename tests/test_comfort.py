@@ -14,10 +14,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from misalign.metrics import STRAPS, comfort_flag, study_metrics
-from misalign.readout import Loads, StrapLoads
-from misalign.runner import run_study
-from misalign.settings import (ComfortSettings, SettingsError, StudySettings, load_settings,
+from misalign.levels._metrics import STRAPS, comfort_flag, study_metrics
+from misalign.levels._readout import Loads, StrapLoads
+from misalign.runs._runner import run_study
+from misalign.settings._study import (ComfortSettings, SettingsError, StudySettings, load_settings,
                                validate)
 from misalign.study import main
 
@@ -26,7 +26,7 @@ from conftest import run_study_command as run_captured
 REPO = Path(__file__).resolve().parents[1]
 
 # The documented vectors (README, "Settings"), written out here rather than read from
-# misalign.settings, so a changed table in the code fails this test.
+# misalign.settings._study, so a changed table in the code fails this test.
 DOCUMENTED_GRAVITY = {"thumb-up": (0.0, 9.81, 0.0), "palm-down": (0.0, 0.0, 9.81),
                       "palm-up": (0.0, 0.0, -9.81)}
 

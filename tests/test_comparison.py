@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from misalign.protocol import ProtocolSettings, protocol_trajectory
-from misalign.report import OUTPUT_MARKER
+from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
+from misalign.runs._report import OUTPUT_MARKER
 
 from conftest import run_study_command as run_captured
 
@@ -249,8 +249,8 @@ def test_d2_model_all_leaves_out_the_printed_law_with_a_note(two_by_two, tmp_pat
 def test_run_study_falls_back_when_asked(two_by_two):
     """The viewer asks run_study to fall back: one passive design at the kinematic level
     then runs quasi-static with a note, where the study command refuses it."""
-    from misalign.runner import StudyError, run_study
-    from misalign.settings import StudySettings
+    from misalign.runs._runner import StudyError, run_study
+    from misalign.settings._study import StudySettings
     settings = StudySettings(design="passive_slider", trajectory=str(two_by_two.trial))
     notes = []
     (run,) = run_study(settings, report=notes.append, fallback=True)

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from misalign.d2 import ConstantD2, d2_model_by_name
-from misalign.designs import DESIGNS
-from misalign.kinematic import evaluate_kinematic
-from misalign.levels import tuning_objective
-from misalign.metrics import study_metrics
-from misalign.quasistatic import solve_quasi_static
-from misalign.readout import read_loads
-from misalign.settings import StudySettings
+from misalign.plant.designs import DESIGNS
+from misalign.levels._kinematic import evaluate_kinematic
+from misalign.levels._evaluate import tuning_objective
+from misalign.levels._metrics import study_metrics
+from misalign.levels._quasistatic import solve_quasi_static
+from misalign.levels._readout import read_loads
+from misalign.settings._study import StudySettings
 
 from conftest import linear_d2, make_case, short_motion
 
@@ -186,7 +186,7 @@ def test_tuned_centre_is_never_worse_than_aligned(motion, objective, key, mode):
 
 
 def test_every_design_lists_its_dof_motors_and_moving_mass():
-    from misalign.system import system_for
+    from misalign.plant._system import system_for
     expected = {"fixed_axis": (2, 2), "fixed_axis_tuned": (2, 2), "passive_slider": (3, 2),
                 "floating_cuff": (5, 2), "active_d2": (3, 3)}
     for name, design in DESIGNS.items():
@@ -218,8 +218,8 @@ def test_linear_test_law_is_what_the_cases_use(motion):
 
 
 def test_dynamic_level_refuses_coulomb_friction_it_cannot_model(motion):
-    from misalign.kinematic import LevelError
-    from misalign.simulation import simulate
+    from misalign.levels._case import LevelError
+    from misalign.levels._dynamic import simulate
     case = make_case("passive_slider", motion, settings=_with("passive_slider", friction_n=1.0))
     with pytest.raises(LevelError, match="friction_n|exo_slide 1"):
         simulate(case)

@@ -1,6 +1,6 @@
 """The generic engine against Drake, for every registered design and plant shape.
 
-Drake's per-sample evaluation of the same plant and context (misalign.oracle) is the
+Drake's per-sample evaluation of the same plant and context (misalign.levels._oracle) is the
 oracle: the compiled tree's generalized forces and bushing law, the kinematic statics,
 the quasi-static balance (every generalized force on a passive velocity vanishes, the
 floating base's six included), the rigid mount's load (Drake's reaction port). Tests
@@ -14,16 +14,17 @@ import pytest
 from hypothesis import given, settings as hypothesis_settings, strategies as st
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from misalign import oracle
-from misalign.case import EvaluationError
+from misalign.levels import _oracle as oracle
+from misalign.levels._case import EvaluationError
 from misalign.d2 import ConstantD2
-from misalign.designs import DESIGNS
-from misalign.humans import HUMANS
-from misalign.kinematic import LevelError, evaluate_kinematic
-from misalign.quasistatic import solve_quasi_static
-from misalign.readout import read_loads
-from misalign.simulation import choose_time_step, simulate, stability_limit
-from misalign.tree import bushing_readout, generalized_forces
+from misalign.plant.designs import DESIGNS
+from misalign.plant.humans import HUMANS
+from misalign.levels._case import LevelError
+from misalign.levels._kinematic import evaluate_kinematic
+from misalign.levels._quasistatic import solve_quasi_static
+from misalign.levels._readout import read_loads
+from misalign.levels._dynamic import choose_time_step, simulate, stability_limit
+from misalign.plant.tree._tree import bushing_readout, generalized_forces
 
 from conftest import linear_d2, make_case, short_motion
 
@@ -34,8 +35,8 @@ ALL_CASES = [(name, mode, mount) for name in DESIGNS for mode, mount in SHAPES]
 
 
 def _has_passive(case_key):
-    from misalign.runner import case_has_passive
-    from misalign.settings import StudySettings
+    from misalign.runs._runner import case_has_passive
+    from misalign.settings._study import StudySettings
     name, mode, mount = case_key
     return case_has_passive(DESIGNS[name], StudySettings(mode=mode, mount=mount))
 
@@ -71,7 +72,7 @@ def test_compiled_tree_equals_drake_on_random_states(case_key, motion):
     for joint in case.system.motor_joints:
         joint.SetDamping(case.context, 0.05)  # joint damping is in the generalized forces
     trajectory = dataclasses.replace(solve_or_kinematic(case), positions=q, velocities=v)
-    from misalign.tree import kinematic_tree
+    from misalign.plant.tree._tree import kinematic_tree
     case.tree = kinematic_tree(case.system, case.context)
     drake = oracle.evaluate_per_sample(case, trajectory)
     fast = generalized_forces(case.tree, q, v)
@@ -189,7 +190,7 @@ def test_straps_carry_exactly_the_devices_weight_at_balance(name, human, offset_
     """Physical invariant: at human-led balance the straps' forces on the limb add up to
     the device's weight, whatever the design, human model, posture, misalignment or
     gravity's direction. Drake evaluates the forces, independently of the kernel that balanced."""
-    from misalign.motion import WristMotion
+    from misalign.trajectory.motion import WristMotion
     gravity = 9.81 * np.asarray(gravity_direction) / np.linalg.norm(gravity_direction)
     motion = WristMotion(*(np.full(1, value) for value in (0.0, 18.0 + offset_mm, rud, fe,
                                                            0.0, 0.0, 0.0)), d2_source="test")
@@ -260,7 +261,7 @@ def test_the_stated_step_limit_is_the_real_one():
     it the run is fine, 10 % above it diverges (and is reported, never returned)."""
     motion = _slow_motion()
     case = make_case("fixed_axis", motion, mode="human-led")
-    from misalign.quasistatic import equilibrium_at_start
+    from misalign.levels._quasistatic import equilibrium_at_start
     limit_s = stability_limit(case, equilibrium_at_start(case))
     # The undamped estimate 2/omega_max is about 7 ms here: damping halves it.
     assert 2e-3 < limit_s < 6e-3
@@ -277,7 +278,7 @@ def test_the_stated_step_limit_is_the_real_one():
 
 
 def test_a_long_dynamic_run_reports_its_progress(monkeypatch):
-    import misalign.simulation as simulation
+    import misalign.levels._dynamic as simulation
     monkeypatch.setattr(simulation, "PROGRESS_STEPS", 100)
     notes = []
     simulate(make_case("fixed_axis", _slow_motion(), mode="human-led"), report=notes.append)
@@ -293,7 +294,7 @@ def test_a_long_dynamic_run_reports_its_progress(monkeypatch):
 def test_strap_magnitudes_are_numpys_norms_bit_for_bit(rows, transposed):
     """The readout's row lengths replace np.linalg.norm(axis=1) in every table and
     metric: the same doubles, for contiguous rows and for strided views."""
-    from misalign.readout import row_lengths
+    from misalign.levels._readout import row_lengths
     vectors = np.array(rows, dtype=float)
     if transposed:
         vectors = np.ascontiguousarray(vectors.T).T  # a Fortran-ordered view

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings as hypothesis_settings, strategies as st
 
-from misalign.designs import DESIGNS
-from misalign.protocol import ProtocolSettings, protocol_trajectory
-from misalign.settings import StudySettings
+from misalign.plant.designs import DESIGNS
+from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
+from misalign.settings._study import StudySettings
 
 from conftest import run_command, run_study_command
 
@@ -75,7 +75,7 @@ NUMERIC_FIELDS = _float_fields(StudySettings, []) + [
 
 
 def _declared_range(table_path, name):
-    from misalign.ranges import field_range
+    from misalign.settings._ranges import field_range
     cls = StudySettings
     if table_path[:1] == ("design",):
         cls = DESIGNS[table_path[1]].Parameters
@@ -99,7 +99,8 @@ def test_every_numeric_field_declares_its_physical_range(table_path, name):
                          ids=[".".join(p + (n,)) for p, n in NUMERIC_FIELDS])
 def test_every_numeric_field_refuses_values_outside_its_range(table_path, name, side):
     """Just outside either bound: refused with the field's name and its range."""
-    from misalign.settings import SettingsError, _build, validate
+    from misalign.plant import validate_settings
+    from misalign.settings._study import SettingsError, _build
     declared = _declared_range(table_path, name)
     bound = declared.low if side == "below" else declared.high
     value = bound - max(1.0, abs(bound)) * 1e-3 if side == "below" else (
@@ -114,21 +115,21 @@ def test_every_numeric_field_refuses_values_outside_its_range(table_path, name, 
     if name == "gravity_in_forearm_m_s2":
         table[name] = [0.0, value, 0.0]
     with pytest.raises(SettingsError) as refusal:
-        validate(_build(StudySettings, table, "test.toml"), where="test.toml")
+        validate_settings(_build(StudySettings, table, "test.toml"), where="test.toml")
     message = str(refusal.value)
     assert name in message and declared.text() in message and "\n" not in message
 
 
 def test_readme_input_range_table_is_the_generated_one():
-    """README's table is what python -m misalign.ranges prints from the fields' metadata."""
+    """README's table is what python -m misalign.settings._ranges prints from the fields' metadata."""
     from pathlib import Path
 
-    from misalign.ranges import README_MARKERS, input_ranges_markdown
+    from misalign.settings._ranges import README_MARKERS, input_ranges_markdown
     readme = (Path(__file__).parent.parent / "README.md").read_text()
     start, end = (readme.index(marker) for marker in README_MARKERS)
     shown = readme[start + len(README_MARKERS[0]):end].strip()
     assert shown == input_ranges_markdown(StudySettings, DESIGNS), (
-        "README's input-range table is stale: paste the output of python -m misalign.ranges")
+        "README's input-range table is stale: paste the output of python -m misalign.settings._ranges")
 
 
 def _toml(table_path, name, value):

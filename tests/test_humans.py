@@ -1,6 +1,6 @@
 """The human models (``--human``) against Drake, their own closed forms and each other.
 
-Parametrised over the whole registry (``misalign.humans.HUMANS``) x designs, so a new
+Parametrised over the whole registry (``misalign.plant.humans.HUMANS``) x designs, so a new
 human model is tested by construction: the engine's fast paths against Drake's
 per-sample evaluation, the neutral pose against the anthropometry, and the physics
 each model must show (the fixed pivot aligned is unloaded; the two-row wrist's hand
@@ -13,17 +13,17 @@ import dataclasses
 import numpy as np
 import pytest
 
-from misalign import oracle
-from misalign.case import prepare_case
+from misalign.levels import _oracle as oracle
+from misalign.levels._evaluate import prepare_case
 from misalign.d2 import ConstantD2, TwoRowD2
-from misalign.designs import DESIGNS, design_by_name
-from misalign.humans import HUMANS
-from misalign.kinematic import evaluate_kinematic
-from misalign.motion import wrist_motion
-from misalign.quasistatic import solve_quasi_static
-from misalign.readout import read_loads
-from misalign.settings import StudySettings
-from misalign.tree import generalized_forces, kinematic_tree
+from misalign.plant.designs import DESIGNS, design_by_name
+from misalign.plant.humans import HUMANS
+from misalign.levels._kinematic import evaluate_kinematic
+from misalign.trajectory.motion import wrist_motion
+from misalign.levels._quasistatic import solve_quasi_static
+from misalign.levels._readout import read_loads
+from misalign.settings._study import StudySettings
+from misalign.plant.tree._tree import generalized_forces, kinematic_tree
 
 from conftest import linear_d2, make_case, run_study_command, short_motion
 
@@ -182,7 +182,7 @@ def _closed_form_cuff_gap_mm(d2_model, motion, hand_cuff_mm=60.0):
     """|two-row hand cuff - chain hand cuff| (mm) in {0}, from numpy closed forms: the
     two-row's distal row carries the cuff point, the chain puts it hand_cuff_mm along
     its hand axis from (d2, 0, 0), with d2 the two-row d2 of the same angles."""
-    from misalign.wrist import hand_rotation
+    from misalign.wrist._chain import hand_rotation
     neutral = d2_model(0.0, 0.0)
     c2_neutral = d2_model.midcarpal_centre(0.0, 0.0)
     cuff_neutral = np.array([neutral + hand_cuff_mm, 0.0, 0.0])
@@ -254,7 +254,7 @@ def test_dynamic_level_tracks_the_kinematic_level_on_each_human(human):
     """The simulation prescribes the human model's own joints (four for the two-row
     wrist) by its heavy-joint drive: robot-led on a slow cycle it reproduces the
     kinematic level's strap loads (the same bound as the paper chain's test)."""
-    from misalign.simulation import simulate
+    from misalign.levels._dynamic import simulate
     slow = short_motion(duration_s=12.0, cycles=1, sample_rate_hz=50.0)
     case = make_case("fixed_axis", slow, human=human)
     kinematic = read_loads(case, evaluate_kinematic(case))

@@ -6,9 +6,9 @@ import sys
 import zipfile
 from pathlib import Path
 
-from misalign.designs import DESIGNS
-from misalign.humans import HUMANS
-from misalign.system import models_directory
+from misalign.plant.designs import DESIGNS
+from misalign.plant.humans import HUMANS
+from misalign.plant._system import models_directory
 
 REPO = Path(__file__).resolve().parents[1]
 

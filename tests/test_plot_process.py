@@ -1,4 +1,4 @@
-"""The plot's helper process (misalign.plot_process): the same PNG bytes as drawing in
+"""The plot's helper process (misalign.runs._plot_process): the same PNG bytes as drawing in
 this process, a fallback when the helper is gone, and no helper left behind by the
 study command, whether it succeeds or refuses its input. (The rest of the suite draws
 in-process: conftest sets MISALIGN_PLOT_PROCESS=0.)"""
@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from misalign.plot_process import PlotProcess
-from misalign.strap_plot import plot_strap_loads
+from misalign.runs._plot_process import PlotProcess
+from misalign.runs._strap_plot import plot_strap_loads
 
 from conftest import run_study_command
 
@@ -28,7 +28,7 @@ def _columns():
 
 
 def _helpers_of_this_process():
-    """Live misalign.plot_process children of this process (from /proc)."""
+    """Live misalign.runs._plot_process children of this process (from /proc)."""
     found = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -42,7 +42,7 @@ def _helpers_of_this_process():
                        if line.startswith("PPid:")), None)
         state = next((line.split()[1] for line in status.splitlines()
                       if line.startswith("State:")), "")
-        if parent == str(os.getpid()) and b"misalign.plot_process" in command and state != "Z":
+        if parent == str(os.getpid()) and b"misalign.runs._plot_process" in command and state != "Z":
             found.append(int(entry.name))
     return found
 

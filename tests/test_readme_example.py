@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from misalign import oracle
-from misalign.designs import DESIGNS
-from misalign.runner import run_study
-from misalign.settings import StudySettings
+from misalign.levels import _oracle as oracle
+from misalign.plant.designs import DESIGNS
+from misalign.runs._runner import run_study
+from misalign.settings._study import StudySettings
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

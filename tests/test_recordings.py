@@ -390,7 +390,7 @@ def test_the_columnar_reader_gives_the_careful_readers_numbers_bit_for_bit(
         tmp_path, monkeypatch, cells, start, step, block):
     import decimal
 
-    import misalign.blocks as blocks
+    import misalign.util._blocks as blocks
     monkeypatch.setattr(blocks, "BLOCK_ELEMENTS", block)
     # Fixed-point text ("0E-18" would be exponent notation, the careful reader's alone).
     times = [format(decimal.Decimal(start) + k * decimal.Decimal(step), "f")
@@ -559,7 +559,7 @@ def test_tables_written_in_blocks_are_one_writers_bytes_and_read_back(monkeypatc
 
     import pyarrow.csv
 
-    from misalign import report
+    from misalign.runs import _report as report
     columns = {"k": np.arange(rows),
                "x": np.array(data.draw(st.lists(finite_doubles, min_size=rows, max_size=rows))),
                "y": np.array(data.draw(st.lists(finite_doubles, min_size=rows, max_size=rows)))}
@@ -597,7 +597,7 @@ def test_the_dynamic_level_restarts_at_each_segment(tmp_path):
        buckets=st.integers(min_value=1, max_value=50))
 @settings(max_examples=60, deadline=None)
 def test_plot_decimation_keeps_every_extreme_in_time_order(values, buckets):
-    from misalign.strap_plot import decimated_for_plot
+    from misalign.runs._strap_plot import decimated_for_plot
     values = np.array(values)
     time_s = np.arange(values.size) / 100.0
     kept_t, kept_v = decimated_for_plot(time_s, values, buckets=buckets)
@@ -705,17 +705,17 @@ def test_a_recording_loaded_ahead_gives_the_plain_loads_outputs_notes_and_errors
         tmp_path, monkeypatch, bad_row):
     """A long recording is read on a thread while the engine loads: the same outputs
     byte for byte, the same notes in the same order, the same one-line error."""
-    import misalign.study_trajectory
+    import misalign.runs._recording
     recording = _long_recording(tmp_path / "long.csv", bad_row=bad_row)
     started = []
-    monkeypatch.setattr(misalign.study_trajectory.TrajectoryAhead, "__init__", (
+    monkeypatch.setattr(misalign.runs._recording.TrajectoryAhead, "__init__", (
         lambda original: lambda self, settings: (started.append(settings),
                                                  original(self, settings))[-1])(
-        misalign.study_trajectory.TrajectoryAhead.__init__))
+        misalign.runs._recording.TrajectoryAhead.__init__))
     common = ["--design", "fixed_axis", "--trajectory", recording]
     ahead = run_study_command([*common, "--out", tmp_path / "ahead"])
     assert len(started) == 1  # it did load ahead
-    monkeypatch.setattr(misalign.study_trajectory, "worth_loading_ahead", lambda settings: False)
+    monkeypatch.setattr(misalign.runs._recording, "worth_loading_ahead", lambda settings: False)
     plain = run_study_command([*common, "--out", tmp_path / "plain"])
     assert ahead == tuple(part if isinstance(part, int) else part.replace("plain", "ahead")
                           for part in plain)  # "wrote DIR/..." names its own directory

@@ -13,10 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from misalign.designs import DESIGNS
-from misalign.protocol import ProtocolSettings, protocol_trajectory
-from misalign.report import OUTPUT_MARKER
-from misalign.settings import StudySettings, load_settings
+from misalign.plant.designs import DESIGNS
+from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
+from misalign.runs._report import OUTPUT_MARKER
+from misalign.plant._settings import load_settings
+from misalign.settings._study import StudySettings
 from misalign.study import main
 
 from conftest import run_study_command as run_captured
@@ -38,7 +39,7 @@ def invoke(argv):
 
 
 def write_protocol_csv(path, duration_s=8.0, cycles=2, sample_rate_hz=100.0):
-    """A short synthetic protocol trial (misalign.protocol) as time_s,rud_deg,fe_deg.
+    """A short synthetic protocol trial (misalign.trajectory.protocol) as time_s,rud_deg,fe_deg.
     100 Hz is the study's own rate, so the loader uses it as it is (no resampling)."""
     time_s, rud_deg, fe_deg = protocol_trajectory(ProtocolSettings(
         duration_s=duration_s, cycles=cycles, sample_rate_hz=sample_rate_hz))
@@ -223,7 +224,7 @@ def test_dynamic_level_agrees_with_quasi_static_on_a_slow_motion(tmp_path):
 def test_fingertip_pose_recording_in_the_sensor_frame(tmp_path):
     """Poses from the Leap frame go through eq. (0l_trans) and the exact IK; their
     measured d2 (here 20 mm, the exo centre 18 mm) then drives the strap."""
-    from misalign import wrist
+    from misalign.wrist import _chain as wrist
     time_s, rud_deg, fe_deg = protocol_trajectory(ProtocolSettings(duration_s=4.0, cycles=1))
     origin_mm = np.array([250.0, -30.0, -120.0])
     X_L5 = wrist.wrist_poses_to_sensor(
@@ -400,10 +401,10 @@ def test_a_non_finite_result_is_refused_not_written():
     the time of its first non-finite sample."""
     import dataclasses
 
-    from misalign.case import EvaluationError
-    from misalign.readout import StrapLoads
-    from misalign.runner import _refuse_non_finite, run_study
-    from misalign.settings import StudySettings
+    from misalign.levels._case import EvaluationError
+    from misalign.levels._readout import StrapLoads
+    from misalign.runs._runner import _refuse_non_finite, run_study
+    from misalign.settings._study import StudySettings
     run = run_study(StudySettings(design="fixed_axis"))[0]
     force = np.array(run.loads.hand.force_n)
     force[7, 1] = np.inf

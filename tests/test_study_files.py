@@ -45,7 +45,7 @@ def write_study(directory, text, name="study.toml"):
 
 
 def table_rows(out):
-    from misalign.case_table import read_table
+    from misalign.batch._case_table import read_table
     return read_table(out / "cases.parquet")
 
 
@@ -117,8 +117,8 @@ def test_two_workers_give_the_same_table_bit_for_bit(one_worker, tmp_path):
 
 
 def test_subjects_come_from_the_seed_not_the_cohort_size_or_scheduling():
-    from misalign.cases import cohort
-    from misalign.study_file import parse_study
+    from misalign.batch._cases import cohort
+    from misalign.batch._study_file import parse_study
     import tomllib
 
     def subjects(text):
@@ -266,9 +266,9 @@ BAD = [
                          ids=[name for name, _, _ in BAD])
 def test_a_bad_study_file_is_one_line_exit_2_before_any_case(text, words, tmp_path,
                                                               monkeypatch):
-    import misalign.cohort_study
+    import misalign.batch._cohort_study
     ran = []
-    monkeypatch.setattr(misalign.cohort_study, "Cluster",
+    monkeypatch.setattr(misalign.batch._cohort_study, "Cluster",
                         lambda **kw: ran.append(kw) or pytest.fail("a cluster was started"))
     (tmp_path / "bad.csv").write_text("time_s,rud_deg,fe_deg\n0,0,0\n0.01,0,nan\n")
     study = write_study(tmp_path, text)
@@ -291,8 +291,8 @@ def test_flags_that_do_not_go_with_a_study_file(tmp_path):
 
 
 def test_an_unreachable_scheduler_is_one_line(tmp_path, monkeypatch):
-    import misalign.distributed
-    monkeypatch.setattr(misalign.distributed, "CONNECT_TIMEOUT_S", 2)
+    import misalign.batch._distributed
+    monkeypatch.setattr(misalign.batch._distributed, "CONNECT_TIMEOUT_S", 2)
     study = write_study(tmp_path, SMALL)
     status, _, stderr = run_study_command(["--study", study, "--scheduler",
                                            "tcp://127.0.0.1:9", "--out", tmp_path / "out"])
@@ -427,7 +427,7 @@ def test_the_stiffest_comfortable_strap_and_the_monotonicity(optimised):
 def test_recordings_run_for_every_subject(tmp_path):
     """Recordings (a glob, relative to the study file) run for every subject with the
     subject's a4 and offset; the protocol generator can be switched off."""
-    from misalign.protocol import ProtocolSettings, protocol_trajectory
+    from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
     from misalign.trajectory import Trajectory, write_trajectory_csv
     (tmp_path / "recordings").mkdir()
     for number, rud_drift_deg in enumerate((0.5, 2.0)):
@@ -453,13 +453,13 @@ def test_recordings_run_for_every_subject(tmp_path):
 
 
 def test_a_recording_split_at_a_gap_runs_segment_by_segment_like_a_single_study(tmp_path):
-    """A recording with a 1 s gap is split in two segments (misalign.segments); a
+    """A recording with a 1 s gap is split in two segments (misalign.levels._segments); a
     subject with no offset and the base a4 gets exactly the single study's metrics
     (1e-12 relative: the same computation, only reached through another path)."""
     import dataclasses
-    from misalign.designs import design_by_name
-    from misalign.runner import load_study_trajectory, run_case
-    from misalign.settings import StudySettings
+    from misalign.plant.designs import design_by_name
+    from misalign.runs._runner import load_study_trajectory, run_case
+    from misalign.settings._study import StudySettings
     time_s = np.concatenate([np.arange(0, 201) / 50.0, 5.0 + np.arange(0, 201) / 50.0])
     fe_deg = 25.0 * np.sin(2 * np.pi * time_s / 4.0)
     rud_deg = 3.0 * np.sin(2 * np.pi * time_s / 6.0)
@@ -502,8 +502,8 @@ def test_batches_cover_every_case_once_and_keep_small_groups_whole():
     per batch, a subject's group (design x models x trajectory x subject) not split when
     it fits, and fixed_axis_tuned's batches (a centre search each) submitted first."""
     import tomllib
-    from misalign.cases import batches, grid_cases, group_key
-    from misalign.study_file import parse_study
+    from misalign.batch._cases import batches, grid_cases, group_key
+    from misalign.batch._study_file import parse_study
     study = parse_study(tomllib.loads(SMALL), Path("x.toml"))
     cases = grid_cases(study)
     for size in (1, 3, 4, 5, 100):
@@ -548,7 +548,7 @@ def test_the_case_tables_columns_are_pyarrows_own_arrays():
 
     import pyarrow as pa
 
-    from misalign.case_table import _column_type, arrow_table
+    from misalign.batch._case_table import _column_type, arrow_table
 
     kinds = st.lists(st.sampled_from(["text", "flag", "count", "number"]), min_size=1,
                      max_size=4)

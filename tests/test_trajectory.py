@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from misalign import wrist
+from misalign.wrist import _chain as wrist
 from misalign.trajectory import (
     FE_ENVELOPE_DEG,
     RUD_ENVELOPE_DEG,
@@ -97,7 +97,7 @@ def test_shipped_file_says_it_is_synthetic():
                 if line.startswith("#")]
     text = " ".join(comments)
     assert "SYNTHETIC" in text and "NOT a recording" in text
-    assert "misalign.protocol" in text and "10 flexion-extension cycles in 40 s" in text
+    assert "misalign.trajectory.protocol" in text and "10 flexion-extension cycles in 40 s" in text
 
 
 def test_command_line_regenerates_the_shipped_file(tmp_path):

@@ -8,7 +8,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy import stats
 
-from misalign import protocol, wrist
+from misalign.trajectory import protocol
+
+from misalign.wrist import _chain as wrist
 from misalign.d2 import TwoRowD2, d2_model_by_name, d2_model_from_dict
 from misalign.trajectory import default_trajectory_path, load_trajectory
 

@@ -36,12 +36,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from misalign import browser
-from misalign.designs import DESIGNS
-from misalign.runner import run_study
-from misalign.settings import StudySettings
+from misalign.viewer import _browser as browser
+from misalign.plant.designs import DESIGNS
+from misalign.runs._runner import run_study
+from misalign.settings._study import StudySettings
 from misalign.view import main
-from misalign.viewer import (FORCE_SCALE_M_PER_N, ViewError, Viewer, check_host,
+from misalign.viewer._viewer import (FORCE_SCALE_M_PER_N, ViewError, Viewer, check_host,
                              port_is_free, show_runs)
 
 PRESENT = 300
@@ -169,7 +169,7 @@ def test_scene_is_the_models_illustration_geometry(run):
         scene = viewer.scene
         plant, system = scene.plant, scene.system
         # Every body with illustration geometry is drawn, each geometry once.
-        from misalign.viewer import drawn_plant
+        from misalign.viewer._viewer import drawn_plant
         _, scene_graph, _ = drawn_plant(run.design, system.mount, system.drive,
                                         run.settings.gravity_in_forearm_m_s2)
         geometry = scene_graph.model_inspector().GetAllGeometryIds(Role.kIllustration)
@@ -323,7 +323,7 @@ def test_recompute_with_stiffer_straps_redraws(live):
 
 
 def test_design_menu_lists_every_registered_design_and_switching_reruns(run):
-    from misalign.system import system_for
+    from misalign.plant._system import system_for
     passive = next(name for name, design in DESIGNS.items() if system_for(
         design, "rigid", "driven", run.settings.gravity_in_forearm_m_s2).has_passive_dofs)
     viewer = Viewer(run=run).start()
@@ -395,7 +395,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
 
 def test_layers_command_over_library():
     """view.py is a command over the library; the library imports no command layer."""
-    code = ("import sys, misalign.viewer; bad = {'misalign.cli', 'misalign.view', "
+    code = ("import sys, misalign.viewer._viewer; bad = {'misalign.cli._common', 'misalign.view', "
             "'misalign.study'} & set(sys.modules); assert not bad, bad; "
             "import misalign.view; assert 'misalign.study' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -1,10 +1,10 @@
-"""Tests of misalign.wrist: the improved model's DH chain, its inverse, the sensor frame."""
+"""Tests of misalign.wrist._chain: the improved model's DH chain, its inverse, the sensor frame."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from misalign import wrist
+from misalign.wrist import _chain as wrist
 
 # Exact identities in double precision: a few ulps of 200 mm-scale numbers.
 EXACT_MM = 1e-9

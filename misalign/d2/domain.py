@@ -30,9 +30,10 @@ import math
 
 import numpy as np
 
-from misalign import wrist
-from misalign.blocks import in_blocks
+from misalign.wrist import _chain as wrist
+from misalign.util._blocks import in_blocks
 from misalign.d2.interface import _broadcast_angles, _raise_if_not_finite
+from misalign.util._errors import InputError
 
 __all__ = ["D2Domain", "PLAUSIBLE_D2_MM", "PROTOCOL_FE_DEG", "PROTOCOL_RUD_BAND_DEG",
            "PHYSIOLOGICAL_FE_DEG", "PHYSIOLOGICAL_RUD_DEG", "CONDITIONING_MIN_DENOMINATOR",
@@ -58,12 +59,12 @@ PLAUSIBLE_D2_MM = (0.0, 40.0)
 # the coefficients read the angle, fe_sign = -1, not how the caller passes it).
 PROTOCOL_FE_DEG = (-10.0, 30.0)
 # RUD was not controlled, only coupled to FE (dart-thrower's motion, forearm fixed);
-# the paper gives no RUD range. The band covers the coupling of misalign.cohort at
+# the paper gives no RUD range. The band covers the coupling of misalign.trajectory.cohort at
 # 3 SD (offset 2 +- 1.5 deg, 0.10 +- 0.04 deg ulnar per deg of flexion, drift ~1 deg:
 # about -6.6 deg at 10 deg extension, +15 deg at 30 deg flexion) with the radial side
 # widened to -10. The conditioning below cuts it much tighter near extension.
 PROTOCOL_RUD_BAND_DEG = (-10.0, 15.0)
-# AAOS normal range of motion (misalign.wrist): the domain of models with no data.
+# AAOS normal range of motion (misalign.wrist._chain): the domain of models with no data.
 PHYSIOLOGICAL_RUD_DEG = tuple(float(v) for v in wrist.RUD_RANGE_DEG)
 PHYSIOLOGICAL_FE_DEG = tuple(float(v) for v in wrist.FE_RANGE_DEG)
 
@@ -220,7 +221,7 @@ class D2Domain:
     @classmethod
     def from_dict(cls, data):
         if not isinstance(data, dict):
-            raise ValueError(f"a d2 domain must be a JSON object, got {type(data).__name__}")
+            raise InputError(f"a d2 domain must be a JSON object, got {type(data).__name__}")
         kind = data.get("kind")
         if kind == "unbounded":
             return cls.unbounded(data.get("source", "unbounded"))
@@ -229,8 +230,8 @@ class D2Domain:
                 return cls(data["fe_deg"], data["rud_lo_deg"], data["rud_hi_deg"],
                            source=data.get("source", ""))
             except KeyError as error:
-                raise ValueError(f"d2 domain is incomplete: missing {error}") from None
-        raise ValueError(f"unknown d2 domain kind {kind!r}")
+                raise InputError(f"d2 domain is incomplete: missing {error}") from None
+        raise InputError(f"unknown d2 domain kind {kind!r}")
 
     def __eq__(self, other):
         if not isinstance(other, D2Domain):
@@ -324,7 +325,7 @@ def conditioned_domain(model, region, *, min_denominator=CONDITIONING_MIN_DENOMI
     lengths = [max((b - a for a, b in r), default=0) for r in runs]
     start = int(np.argmax(lengths))
     if lengths[start] < 2:
-        raise ValueError(f"{getattr(model, 'name', 'd2 model')}: no well-conditioned region "
+        raise InputError(f"{getattr(model, 'name', 'd2 model')}: no well-conditioned region "
                          f"inside {region!r}")
     lo = np.full(n, np.nan)
     hi = np.full(n, np.nan)
@@ -422,7 +423,7 @@ def model_domain(model):
     ``model.domain`` when the model has one (RationalD2: its data or protocol region
     intersected with its well-conditioned region; ConstantD2: unbounded); otherwise
     (TwoRowD2 and anything else) the physiological range of motion
-    (misalign.wrist.RUD_RANGE_DEG x FE_RANGE_DEG, AAOS: RUD -20..30, FE -70..80 deg):
+    (misalign.wrist._chain.RUD_RANGE_DEG x FE_RANGE_DEG, AAOS: RUD -20..30, FE -70..80 deg):
     a geometric two-row wrist is smooth there and its IK needs |FE| < 90 deg.
     """
     domain = getattr(model, "domain", None)

@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from misalign.d2.interface import D2FitError
+from misalign.util._errors import InputError
 
 # Both fitters work in scaled coordinates u = x / sx, v = y / sy (sx, sy = the data's
 # largest |angle|) so the eleven unknowns have comparable sizes; the coefficients
@@ -271,7 +272,7 @@ def _fit_polynomial(rud_rad, fe_rad, d2_mm, *, weights, fe_sign):
     denominator 1): linear, so the global optimum in closed form, pole-free.
     Returns coefficients c1..c6 of (1, x, y, x^2, y^2, xy) in radians, the SSE, N."""
     if fe_sign not in (1, -1):
-        raise ValueError(f"fe_sign must be +1 or -1, got {fe_sign!r}")
+        raise InputError(f"fe_sign must be +1 or -1, got {fe_sign!r}")
     # The margin and padding only matter for rational candidates; the problem's
     # checks (lengths, >= 30 samples, finite values, weights) are shared.
     problem = _FitProblem(rud_rad, fe_rad, d2_mm, weights, fe_sign, 0.25, 0.0, grid_points=2)
@@ -284,9 +285,9 @@ def _fit_polynomial(rud_rad, fe_rad, d2_mm, *, weights, fe_sign):
 def _fit_rational(rud_rad, fe_rad, d2_mm, *, method, weights, seed, fe_sign, generations,
                   denominator_margin, domain_padding_deg):
     if method not in ("lsq", "sga"):
-        raise ValueError(f"method must be 'lsq' or 'sga', got {method!r}")
+        raise InputError(f"method must be 'lsq' or 'sga', got {method!r}")
     if fe_sign not in (1, -1):
-        raise ValueError(f"fe_sign must be +1 or -1, got {fe_sign!r}")
+        raise InputError(f"fe_sign must be +1 or -1, got {fe_sign!r}")
     problem = _FitProblem(rud_rad, fe_rad, d2_mm, weights, fe_sign, denominator_margin,
                           domain_padding_deg)
     if method == "lsq":

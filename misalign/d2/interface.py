@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from misalign.util._errors import InputError
 
 __all__ = ["D2Model", "D2PoleError", "D2FitError", "D2DomainError", "D2ImplausibleError"]
 
@@ -27,7 +28,7 @@ class D2Model(Protocol):
     def to_dict(self) -> dict: ...
 
 
-class D2PoleError(ValueError):
+class D2PoleError(InputError):
     """A rational d2 model evaluated where its denominator vanishes, changes sign or
     comes closer to zero than the model's ``min_denominator``.
 
@@ -47,7 +48,7 @@ class D2FitError(D2PoleError):
     """No pole-free rational fit exists for the data (or the data cannot be fitted)."""
 
 
-class D2DomainError(ValueError):
+class D2DomainError(InputError):
     """A sample outside a d2 model's domain of validity under policy="refuse".
 
     ``index`` is the flat index of the first such sample, ``rud_deg``/``fe_deg`` its
@@ -64,7 +65,7 @@ class D2DomainError(ValueError):
         self.model_name = model_name
 
 
-class D2ImplausibleError(ValueError):
+class D2ImplausibleError(InputError):
     """A d2 outside the plausible range (misalign.d2.PLAUSIBLE_D2_MM), whatever the
     policy. ``index`` is the flat index of the first such sample, ``d2_mm`` its value,
     ``rud_deg``/``fe_deg`` the angles it was evaluated at, ``n_implausible`` the count.
@@ -95,6 +96,6 @@ def _raise_if_not_finite(rud, fe, what="d2 model"):
     bad = ~(np.isfinite(rud) & np.isfinite(fe))
     if bad.any():
         index = int(np.flatnonzero(bad.ravel())[0])
-        raise ValueError(
+        raise InputError(
             f"{what}: non-finite wrist angle at sample {index}: "
             f"rud={rud.ravel()[index]!r} rad, fe={fe.ravel()[index]!r} rad")

@@ -18,6 +18,7 @@ import numpy as np
 from misalign.d2 import domain as _domain
 from misalign.d2.fitting import _fit_polynomial, _fit_rational
 from misalign.d2.interface import D2PoleError, _broadcast_angles, _raise_if_not_finite
+from misalign.util._errors import InputError
 
 __all__ = ["RationalD2", "PolynomialD2", "ConstantD2", "FitResult", "PUBLISHED_COEFFICIENTS",
            "PUBLISHED_NEUTRAL_D2_MM"]
@@ -56,13 +57,13 @@ class RationalD2:
                  fit_info=None, domain=None):
         coefficients = np.asarray(coefficients, dtype=float).reshape(-1)
         if coefficients.shape != (11,):
-            raise ValueError(f"RationalD2 needs 11 coefficients a1..a11, got {coefficients.size}")
+            raise InputError(f"RationalD2 needs 11 coefficients a1..a11, got {coefficients.size}")
         if not np.all(np.isfinite(coefficients)):
-            raise ValueError("RationalD2 coefficients must be finite")
+            raise InputError("RationalD2 coefficients must be finite")
         if fe_sign not in (1, -1):
-            raise ValueError(f"fe_sign must be +1 or -1, got {fe_sign!r}")
+            raise InputError(f"fe_sign must be +1 or -1, got {fe_sign!r}")
         if not (min_denominator >= 0.0):
-            raise ValueError(f"min_denominator must be >= 0, got {min_denominator!r}")
+            raise InputError(f"min_denominator must be >= 0, got {min_denominator!r}")
         self.coefficients = coefficients
         self.coefficients.setflags(write=False)
         self.fe_sign = int(fe_sign)
@@ -323,11 +324,11 @@ class PolynomialD2:
     def __init__(self, coefficients, fe_sign=+1, name="polynomial", fit_info=None, domain=None):
         coefficients = np.asarray(coefficients, dtype=float).reshape(-1)
         if coefficients.shape != (6,):
-            raise ValueError(f"PolynomialD2 needs 6 coefficients c1..c6, got {coefficients.size}")
+            raise InputError(f"PolynomialD2 needs 6 coefficients c1..c6, got {coefficients.size}")
         if not np.all(np.isfinite(coefficients)):
-            raise ValueError("PolynomialD2 coefficients must be finite")
+            raise InputError("PolynomialD2 coefficients must be finite")
         if fe_sign not in (1, -1):
-            raise ValueError(f"fe_sign must be +1 or -1, got {fe_sign!r}")
+            raise InputError(f"fe_sign must be +1 or -1, got {fe_sign!r}")
         if domain is not None and not isinstance(domain, _domain.D2Domain):
             raise TypeError(f"domain must be a D2Domain or None, got {type(domain).__name__}")
         self.coefficients = coefficients
@@ -419,7 +420,7 @@ class ConstantD2:
     def __init__(self, d2_mm=PUBLISHED_NEUTRAL_D2_MM, name="fixed-centre"):
         self.d2_mm = float(d2_mm)
         if not math.isfinite(self.d2_mm):
-            raise ValueError(f"ConstantD2 needs a finite d2_mm, got {d2_mm!r}")
+            raise InputError(f"ConstantD2 needs a finite d2_mm, got {d2_mm!r}")
         self.name = str(name)
 
     def __call__(self, rud_rad, fe_rad):

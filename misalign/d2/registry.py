@@ -12,6 +12,7 @@ from pathlib import Path
 from misalign.d2.domain import D2Domain
 from misalign.d2.models import PUBLISHED_NEUTRAL_D2_MM, ConstantD2, PolynomialD2, RationalD2
 from misalign.d2.two_row import TwoRowD2
+from misalign.util._errors import InputError
 
 __all__ = ["D2_MODEL_NAMES", "default_d2_model", "d2_model_from_dict", "d2_model_by_name"]
 
@@ -27,7 +28,7 @@ def default_d2_model():
 def d2_model_from_dict(data):
     """Rebuild a model from ``model.to_dict()`` (or from a misalign.fit JSON)."""
     if not isinstance(data, dict):
-        raise ValueError(f"d2 model description must be a JSON object, got {type(data).__name__}")
+        raise InputError(f"d2 model description must be a JSON object, got {type(data).__name__}")
     if "model" in data and isinstance(data["model"], dict):
         data = data["model"]
     kind = data.get("type")
@@ -48,8 +49,8 @@ def d2_model_from_dict(data):
         if kind == "two-row":
             return TwoRowD2.from_dict(data)
     except (KeyError, TypeError) as error:
-        raise ValueError(f"d2 model description of type {kind!r} is incomplete: {error}") from None
-    raise ValueError(f"unknown d2 model type {kind!r}")
+        raise InputError(f"d2 model description of type {kind!r} is incomplete: {error}") from None
+    raise InputError(f"unknown d2 model type {kind!r}")
 
 
 @functools.cache
@@ -72,7 +73,7 @@ MAX_MODEL_FILE_BYTES = 10_000_000
 def _sign(value):
     """fe_sign as written: +1 or -1 exactly (0.5 is refused as 0.5, not read as 0)."""
     if isinstance(value, bool) or value not in (1, -1):
-        raise ValueError(f"fe_sign must be +1 or -1, got {value!r}")
+        raise InputError(f"fe_sign must be +1 or -1, got {value!r}")
     return int(value)
 
 
@@ -82,17 +83,17 @@ def d2_model_by_name(name_or_path):
         return _registered_model(name_or_path)
     path = Path(name_or_path)
     if not path.is_file():
-        raise ValueError(f"unknown d2 model {str(name_or_path)!r}: not one of "
+        raise InputError(f"unknown d2 model {str(name_or_path)!r}: not one of "
                          f"{', '.join(D2_MODEL_NAMES)} and not a readable file")
     try:
         if path.stat().st_size > MAX_MODEL_FILE_BYTES:
-            raise ValueError(f"{path.stat().st_size} bytes, above the {MAX_MODEL_FILE_BYTES} "
+            raise InputError(f"{path.stat().st_size} bytes, above the {MAX_MODEL_FILE_BYTES} "
                              "a d2 model takes")
         data = json.loads(path.read_text())
         return d2_model_from_dict(data)
     except RecursionError:
-        raise ValueError(f"d2 model file {str(path)!r} is not a d2 model: nested too "
+        raise InputError(f"d2 model file {str(path)!r} is not a d2 model: nested too "
                          "deeply") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, ValueError) as error:
         message = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise ValueError(f"d2 model file {str(path)!r} is not a d2 model: {message}") from None
+        raise InputError(f"d2 model file {str(path)!r} is not a d2 model: {message}") from None

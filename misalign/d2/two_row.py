@@ -26,9 +26,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from misalign import wrist
+from misalign.wrist import _chain as wrist
 from misalign.d2.interface import _broadcast_angles, _raise_if_not_finite
-from misalign.wrist import hand_rotation
+from misalign.wrist._chain import hand_rotation
+from misalign.util._errors import InputError
 
 __all__ = ["TwoRowD2"]
 
@@ -106,9 +107,9 @@ class TwoRowD2:
         self.fingertip_volar_mm = float(fingertip_volar_mm)
         self.split = float(split)
         if not 0.0 <= self.split <= 1.0:
-            raise ValueError(f"split must be in [0, 1], got {split!r}")
+            raise InputError(f"split must be in [0, 1], got {split!r}")
         if row_order not in _ROW_ORDERS:
-            raise ValueError(f"row_order must be one of {_ROW_ORDERS}, got {row_order!r}")
+            raise InputError(f"row_order must be one of {_ROW_ORDERS}, got {row_order!r}")
         self.row_order = row_order
         if effective_centre_mm is None:
             effective_centre_mm = self.radiocarpal_centre_mm + 0.5 * self.row_spacing_mm
@@ -118,7 +119,7 @@ class TwoRowD2:
                     "fingertip_from_midcarpal_mm", "fingertip_volar_mm",
                     "effective_centre_mm"):
             if not np.isfinite(getattr(self, key)):
-                raise ValueError(f"{key} must be finite, got {getattr(self, key)!r}")
+                raise InputError(f"{key} must be finite, got {getattr(self, key)!r}")
 
     # ------------------------------------------------------------------ geometry
 

@@ -13,7 +13,7 @@ optionally low-pass filters it; every change it makes is recorded in
 ``write_trajectory_csv`` and ``write_trajectory_mot`` write forms that load back to the
 same numbers bit for bit.
 
-The shipped ``studies/protocol_trial.csv`` is SYNTHETIC: misalign.protocol's imitation
+The shipped ``studies/protocol_trial.csv`` is SYNTHETIC: misalign.trajectory.protocol's imitation
 of Yu & Xu's recording protocol, not a measurement. Regenerate it with::
 
     python -m misalign.trajectory --write-default studies/protocol_trial.csv
@@ -50,7 +50,7 @@ from misalign.trajectory.loading import (DEFAULT_MAX_GAP_S, DEFAULT_MIN_SEGMENT_
 from misalign.trajectory.writing import write_trajectory_csv, write_trajectory_mot
 from misalign.trajectory.default import (DEFAULT_TRAJECTORY_COMMENTS,
                                          DEFAULT_TRAJECTORY_FILE_NAME, default_trajectory_path,
-                                         main, protocol_default_trajectory,
+                                         protocol_default_trajectory,
                                          write_default_trajectory)
 
 __all__ = [

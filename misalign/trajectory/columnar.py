@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from misalign.blocks import in_blocks
+from misalign.util._blocks import in_blocks
 from misalign.trajectory.units import _DECIMAL_CONTEXT, _RAD_PER_DEG_DECIMAL
 
 __all__ = ["ColumnarUnavailable", "columnar_columns", "ColumnarColumns"]

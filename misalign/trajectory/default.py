@@ -1,16 +1,15 @@
 """The shipped default trajectory, ``studies/protocol_trial.csv``: SYNTHETIC, made by
-misalign.protocol's imitation of Yu & Xu's recording protocol (not a measurement),
+misalign.trajectory.protocol's imitation of Yu & Xu's recording protocol (not a measurement),
 and the ``python -m misalign.trajectory --write-default PATH`` command that
 regenerates it.
 """
 
 from __future__ import annotations
 
-import argparse
 import importlib.resources
 from pathlib import Path
 
-from misalign import protocol
+from misalign.trajectory import protocol
 from misalign.trajectory.samples import Trajectory
 from misalign.trajectory.units import radians_from_degrees
 from misalign.trajectory.writing import write_trajectory_csv
@@ -23,7 +22,7 @@ DEFAULT_TRAJECTORY_FILE_NAME = "protocol_trial.csv"
 
 DEFAULT_TRAJECTORY_COMMENTS = (
     "SYNTHETIC trajectory -- NOT a recording of any subject.",
-    "Made by misalign.protocol.protocol_trajectory(ProtocolSettings()) following Yu & Xu's",
+    "Made by misalign.trajectory.protocol.protocol_trajectory(ProtocolSettings()) following Yu & Xu's",
     "recording protocol: 10 flexion-extension cycles in 40 s between 10 deg extension and",
     "30 deg flexion (neutral -> extension -> flexion -> neutral), with radio-ulnar deviation",
     "coupled to FE (0.1 deg ulnar per deg of flexion) plus a 1 deg, 13 s drift; 100 Hz.",
@@ -39,7 +38,7 @@ def protocol_default_trajectory() -> Trajectory:
     return Trajectory.from_angles(
         time_s, radians_from_degrees(rud_deg), radians_from_degrees(fe_deg),
         source=DEFAULT_TRAJECTORY_FILE_NAME,
-        notes=("synthetic: misalign.protocol.protocol_trajectory(ProtocolSettings())",))
+        notes=("synthetic: misalign.trajectory.protocol.protocol_trajectory(ProtocolSettings())",))
 
 
 def default_trajectory_path() -> Path:
@@ -51,20 +50,3 @@ def write_default_trajectory(path) -> Path:
     """(Re)generate the shipped synthetic protocol trial at ``path``."""
     write_trajectory_csv(path, protocol_default_trajectory(), comments=DEFAULT_TRAJECTORY_COMMENTS)
     return Path(path)
-
-
-def main(argv=None) -> int:
-    """``python -m misalign.trajectory --write-default PATH`` (see ``__main__.py``)."""
-    # The help text is the package's docstring: it says what a trajectory is.
-    import misalign.trajectory
-
-    parser = argparse.ArgumentParser(prog="python -m misalign.trajectory",
-                                     description=misalign.trajectory.__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--write-default", metavar="PATH", required=True,
-                        help="write the synthetic protocol trial (the shipped "
-                             "studies/protocol_trial.csv) to PATH")
-    arguments = parser.parse_args(argv)
-    written = write_default_trajectory(arguments.write_default)
-    print(f"wrote {written}")
-    return 0

@@ -92,7 +92,7 @@ def mot_header(title, *, rows, labels, in_degrees=True) -> str:
 def write_mot(path, columns, *, title, in_degrees=True):
     """Write an OpenSim motion file: ``columns`` maps label -> cell texts (``time``
     first), tab separated, after the header OpenSim's GUI reads. Atomic."""
-    from misalign.files import atomic_write_text
+    from misalign.util._files import atomic_write_text
     labels = list(columns)
     rows = len(columns[labels[0]])
     buffer = io.StringIO()

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from misalign import wrist
+from misalign.wrist import _chain as wrist
 from misalign.trajectory.opensim import (OPENSIM_SUFFIXES, opensim_default_mapping,
                                          read_opensim_rows)
 from misalign.trajectory.samples import TrajectoryError
@@ -297,7 +297,7 @@ def _angles_from_poses(name, rows, resolved, a4_mm, sensor_origin_mm):
         frame_note = f"the sensor frame {{L}} with origin {origin.tolist()} mm in {{0}}"
     d2_mm, rud_rad, fe_rad = wrist.inverse_kinematics(poses, a4_mm)
     note = (f"angles and d2 from middle-fingertip poses in {frame_note} by "
-            f"misalign.wrist.inverse_kinematics with a4 = {a4_mm:g} mm")
+            f"misalign.wrist._chain.inverse_kinematics with a4 = {a4_mm:g} mm")
     return rud_rad, fe_rad, d2_mm, note
 
 

@@ -16,7 +16,8 @@ from typing import Sequence
 
 import numpy as np
 
-from misalign import wrist
+from misalign.wrist import _chain as wrist
+from misalign.util._errors import InputError
 
 __all__ = ["Trajectory", "TrajectoryError", "RUD_ENVELOPE_DEG", "FE_ENVELOPE_DEG",
            "D2_ENVELOPE_MM", "ENVELOPE_WIDENING_DEG", "REGULAR_GRID_TOLERANCE_PERIODS"]
@@ -37,7 +38,7 @@ FE_ENVELOPE_DEG = (wrist.FE_RANGE_DEG[0] - ENVELOPE_WIDENING_DEG,
 D2_ENVELOPE_MM = (-50.0, 100.0)
 
 
-class TrajectoryError(ValueError):
+class TrajectoryError(InputError):
     """A bad recording or argument. The message is one line naming file, row and column."""
 
     def __init__(self, message):

@@ -8,7 +8,7 @@ import io
 from pathlib import Path
 from typing import Iterable
 
-from misalign.files import atomic_write_text
+from misalign.util._files import atomic_write_text
 from misalign.trajectory.samples import Trajectory
 from misalign.trajectory.units import _degrees_text
 
@@ -36,7 +36,7 @@ def write_trajectory_csv(path, trajectory: Trajectory, *, comments: Iterable[str
         if trajectory.d2_mm is not None:
             cells.append(repr(float(trajectory.d2_mm[index])))
         buffer.write(",".join(cells) + "\n")
-    # Atomic (misalign.files): a reader never sees a half-written trajectory, and a
+    # Atomic (misalign.util._files): a reader never sees a half-written trajectory, and a
     # crash leaves the old file intact.
     atomic_write_text(path, buffer.getvalue())
 

@@ -1,0 +1,207 @@
+"""Strap displacement and strap forces of a wrist exoskeleton driven along a recorded
+wrist motion, when the human wrist's rotation centre moves (Yu & Xu's d2) and the
+device's joint axes stay where they were aligned; and which design fixes it.
+
+The human wrist is the paper's improved chain (prismatic d2 along the forearm, radio-
+ulnar deviation, flexion-extension, hand), the exoskeleton one or more designs from the
+registry (--design list), the two joined by compliant cuffs (Drake
+LinearBushingRollPitchYaw). The recording's angles drive both; d2 comes from a d2 model
+(or the recording's own d2 column).
+
+One design writes timeseries.csv (one row per sample; --format parquet:
+timeseries.parquet), summary.json (metrics, segments, versions, every parameter),
+motion.mot (the wrist's and the exo's angles for OpenSim) and strap_loads.png into --out
+and prints the metrics. A real recording's gaps, time window and neutral posture are
+flags too (--on-gap, --max-gap-s, --start-s/--end-s, --neutral-from; README, "Trajectory
+files"). Several designs
+(--design all or a comma list) or d2 models write comparison.csv, comparison.png,
+report.html and each case's files in --out/<design>/, and print one ranked table.
+
+A study file (--study FILE) runs designs x human and d2 models x trajectories x a
+synthetic cohort x swept parameters, plus design optimisations, on Dask (a local
+cluster of --workers processes, or --scheduler ADDRESS) and writes cases.parquet,
+cases.csv, optimisation.csv and report.html; an interrupted one resumes (README, "Cohorts,
+sweeps and design optimisation").
+
+Example:
+    python -m misalign.study --study studies/strap_stiffness_sweep.toml --workers 2
+    python -m misalign.study --design fixed_axis
+    python -m misalign.study --design all --level quasi-static
+    python -m misalign.study --design fixed_axis --mode human-led --level dynamic
+    python -m misalign.study --design fixed_axis --trajectory imu.csv \
+        --columns time_s=Time,fe_deg=Pitch,rud_deg=-Yaw --neutral-calibration-s 2
+    python -m misalign.study --design fixed_axis --trajectory ik_result.mot
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from misalign.cli._common import (OneLineErrorParser, add_server_arguments, add_study_arguments,
+                          check_frame_time, check_port_number, design_list, interruptible,
+                          one_line, reporter, settings_from_arguments)
+from misalign.util._errors import InputError
+
+
+def build_argument_parser():
+    parser = OneLineErrorParser(prog="python -m misalign.study", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_study_arguments(parser)
+    group = parser.add_argument_group("study files (cohorts, sweeps, optimisation on Dask)")
+    group.add_argument("--study", default=None, metavar="TOML",
+                       help="run a study file: designs x human and d2 models x trajectories "
+                            "x a synthetic cohort x swept parameters, plus design "
+                            "optimisations, on Dask; writes cases.parquet/csv, "
+                            "optimisation.csv and report.html into --out (default "
+                            "results/NAME) and resumes an interrupted run (see README)")
+    group.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="worker processes of the local Dask cluster (default: the "
+                            "machine's cores)")
+    group.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786 "
+                            "(started with dask scheduler and dask worker)")
+    parser.add_argument(
+        "--out", default=None, metavar="DIR",
+        help="output directory (default results/DESIGN-MODE-LEVEL, or "
+             "results/comparison-MODE-LEVEL for several designs)")
+    parser.add_argument(
+        "--format", default=None, choices=("csv", "parquet"),
+        help="the time series as timeseries.csv (default) or timeseries.parquet "
+             "(columnar and typed: smaller and faster for long recordings)")
+    group = parser.add_argument_group("viewer")
+    group.add_argument("--view", action="store_true",
+                       help="after the study, serve the 3D viewer (see python -m "
+                            "misalign.view) until Ctrl-C")
+    group.add_argument("--record", nargs="?", const=True, default=None, metavar="FILE",
+                       help="write a viser recording of the motion (default: "
+                            "recording.viser beside the study's outputs)")
+    group.add_argument("--html", default=None, metavar="FILE",
+                       help="write one self-contained HTML file that plays the motion")
+    group.add_argument("--png", default=None, metavar="FILE",
+                       help="write one rendered frame at --time (headless Chromium)")
+    group.add_argument("--time", type=float, default=None, metavar="S",
+                       help="time of the --png frame and of the viewer's first frame, s")
+    add_server_arguments(group)
+    return parser
+
+
+def default_out_dir(settings, runs) -> Path:
+    if len(runs) == 1:
+        return Path("results") / f"{runs[0].design.name}-{settings.mode}-{settings.level}"
+    return Path("results") / f"comparison-{settings.mode}-{settings.level}"
+
+
+def main(argv=None):
+    parser = build_argument_parser()
+    arguments = parser.parse_args(argv)
+    return interruptible(parser.prog, lambda: _main(parser, arguments),
+                         traceback=arguments.traceback)
+
+
+def _main(parser, arguments):
+    if arguments.study is not None or arguments.workers is not None or arguments.scheduler:
+        if arguments.study is None:
+            print(f"{parser.prog}: error: --workers and --scheduler run a study file: "
+                  "give --study FILE", file=sys.stderr)
+            return 2
+        from misalign.cli._study_files import run_study_file
+        return run_study_file(parser.prog, arguments)
+    plotter = None
+    if _one_case_asked(arguments) and os.environ.get(PLOT_PROCESS_VARIABLE, "1") != "0":
+        # The plot's matplotlib loads on the second core while the study runs.
+        from misalign.runs._plot_process import PlotProcess
+        plotter = PlotProcess()
+    try:
+        return _study(parser, arguments, plotter)
+    finally:
+        if plotter is not None:
+            plotter.close()
+
+
+# Set to 0 to draw the plot in this process (the tests do, but for the helper's own).
+PLOT_PROCESS_VARIABLE = "MISALIGN_PLOT_PROCESS"
+
+
+def _one_case_asked(arguments) -> bool:
+    """Whether the flags ask for one case (one design, human and d2 model)."""
+    def single(value):
+        return value is not None and "," not in value and value.strip() not in ("all", "list")
+    return (single(arguments.design) and arguments.config is None
+            and (arguments.human is None or single(arguments.human))
+            and (arguments.d2_model is None or single(arguments.d2_model)))
+
+
+def _input_errors():
+    """The library's bad-input errors, imported when one is raised: the library (hence
+    numba) loads only after a long recording has started loading on a thread."""
+    from misalign.runs._runner import INPUT_ERRORS
+    return INPUT_ERRORS
+
+
+def _study(parser, arguments, plotter):
+    from misalign.runs._recording import TrajectoryAhead, worth_loading_ahead
+    notice = reporter(parser.prog)
+    if arguments.design == "list":
+        print(design_list())
+        return 0
+    wants_view = arguments.view or arguments.record or arguments.html or arguments.png
+    try:
+        if arguments.design is None and not arguments.config:
+            raise InputError("--design is required (--design list shows them)")
+        settings = settings_from_arguments(arguments)
+        # A long recording is read on a thread (misalign.runs._recording) while the
+        # engine is imported and set up.
+        ahead = TrajectoryAhead(settings) if worth_loading_ahead(settings) else None
+        # The library (hence numba) is imported only here: a study file's client must
+        # not hold numba before its cluster starts (misalign.cli._study_files).
+        from misalign.runs._runner import run_study
+        if arguments.out:
+            # An unusable destination is refused before the study runs, not after.
+            from misalign.runs._report import check_output_directory
+            check_output_directory(arguments.out)
+        if wants_view:
+            from misalign.viewer._viewer import check_host, check_view_outputs
+            # Refuse a non-loopback address or an unwritable output before the study
+            # runs, not after.
+            if arguments.view:
+                check_host(arguments.host or "127.0.0.1", arguments.host is not None)
+            check_view_outputs(record=arguments.record, html=arguments.html,
+                               png=arguments.png)
+        check_frame_time(arguments.time)
+        check_port_number(arguments.port)
+        runs = run_study(settings, report=notice, trajectory_ahead=ahead)
+        check_frame_time(arguments.time, runs)
+    except _input_errors() as error:
+        print(f"{parser.prog}: error: {one_line(error)}", file=sys.stderr)
+        return 2
+    from misalign.runs._runner import format_metrics, write_study
+    out_dir = Path(arguments.out) if arguments.out else default_out_dir(settings, runs)
+    if len(runs) == 1:
+        write_study(runs[0], out_dir, plotter=plotter)
+        print(format_metrics(runs[0]))
+        print(f"wrote {out_dir / ('timeseries.' + settings.timeseries_format)}, summary.json, "
+              "motion.mot, strap_loads.png")
+    else:
+        from misalign.runs._comparison import format_table, write_comparison
+        write_comparison(runs, out_dir)
+        print(format_table(runs))
+        print(f"wrote {out_dir / 'comparison.csv'}, comparison.png, report.html and "
+              f"{len(runs)} case directories")
+    if wants_view:
+        from misalign.viewer._browser import BrowserError
+        from misalign.viewer._viewer import ViewError, show_runs
+        try:
+            show_runs(runs, view=arguments.view, record=arguments.record, html=arguments.html,
+                      png=arguments.png, time_s=arguments.time, host=arguments.host,
+                      port=arguments.port, out_dir=out_dir)
+        except (ViewError, OSError, BrowserError) as error:
+            print(f"{parser.prog}: error: {one_line(error)}", file=sys.stderr)
+            return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

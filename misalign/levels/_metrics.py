@@ -1,0 +1,133 @@
+"""Metrics of a study: peak and RMS strap displacement and force, cuff pressure and shear
+stress, comfort, joint loads, for any design (the joints' names come from its plant).
+
+Both stresses are mean stresses over the strap's ``contact_area_cm2`` (the same area for
+both): pressure is the normal (palmar-dorsal) force over it, shear stress the in-plane
+force, sqrt(axial^2 + lateral^2), over it. The comfort flag compares the peaks of both,
+on both straps (robot-led, the forearm's is the rigid mount's load), with the thresholds
+of ``settings.comfort`` and says which load set it. No wrist-specific threshold was found
+and no skin-shear threshold at all (see misalign.settings._study.ComfortSettings for the
+defaults' sources); treat the flag as an order-of-magnitude guide.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from misalign.trajectory.motion import WristMotion
+from misalign.levels._readout import Loads
+from misalign.settings._study import COMFORT_LOADS, ComfortSettings
+
+# The old flag's vocabulary, mildest first.
+COMFORT_LEVELS = ("below-discomfort", "discomfort-possible", "pain-possible")
+STRAPS = ("hand", "forearm")
+
+
+def _rms(values):
+    return float(np.sqrt(np.mean(np.square(values))))
+
+
+def _peak(values):
+    return float(np.max(np.abs(values)))
+
+
+def cuff_pressure_kpa(normal_force_n, contact_area_cm2):
+    """Mean pressure (kPa) of a normal force (N) spread on a contact area (cm^2)."""
+    return np.abs(normal_force_n) / (contact_area_cm2 * 1e-4) * 1e-3
+
+
+def cuff_shear_kpa(axial_force_n, lateral_force_n, contact_area_cm2):
+    """Mean shear stress (kPa) of the in-plane force (axial and lateral, N) spread on a
+    contact area (cm^2)."""
+    return np.hypot(axial_force_n, lateral_force_n) / (contact_area_cm2 * 1e-4) * 1e-3
+
+
+def comfort_level(stress_kpa, discomfort_kpa, pain_kpa):
+    """One of COMFORT_LEVELS for a peak stress against its two thresholds."""
+    if stress_kpa >= pain_kpa:
+        return "pain-possible"
+    if stress_kpa >= discomfort_kpa:
+        return "discomfort-possible"
+    return "below-discomfort"
+
+
+def comfort_flag(peaks_kpa, comfort: ComfortSettings | None = None):
+    """(level, load, strap) of the worst of the peak stresses ``peaks_kpa[(strap, load)]``.
+
+    The level is the highest any (strap, load) reaches; what set it is the one that
+    reaches it furthest beyond its threshold (below-discomfort: the one nearest its
+    discomfort threshold), so it is named whatever the level."""
+    comfort = comfort or ComfortSettings()
+    thresholds = comfort.thresholds_kpa()
+
+    def severity(key):
+        value = peaks_kpa[key]
+        limits = thresholds[key[1]]
+        level = comfort_level(value, limits["discomfort"], limits["pain"])
+        reference = limits["pain"] if level == "pain-possible" else limits["discomfort"]
+        return COMFORT_LEVELS.index(level), value / reference, level
+
+    worst = max(peaks_kpa, key=lambda key: severity(key)[:2])
+    return severity(worst)[2], worst[1], worst[0]
+
+
+def joint_units(joint):
+    """(position column unit, scale from SI, effort unit) of an exo joint."""
+    return ("mm", 1e3, "n") if joint.prismatic else ("deg", 180.0 / np.pi, "nm")
+
+
+def study_metrics(motion: WristMotion, loads: Loads, settings, centre_offset_mm):
+    """Scalar metrics of one run (units in the names). ``centre_offset_mm``: (N,) the
+    human model's centre minus the exo's centre along X0 (``StudyCase.centre_offset_mm``)."""
+    hand, forearm = loads.hand, loads.forearm
+    hand_disp_mm = 1e3 * hand.displacement_magnitude_m
+    hand_force_n = hand.force_magnitude_n
+    stresses = {}
+    for strap_name, strap_loads in (("hand", hand), ("forearm", forearm)):
+        area = getattr(settings, f"{strap_name}_strap").contact_area_cm2
+        force = strap_loads.force_n
+        stresses[strap_name, "pressure"] = cuff_pressure_kpa(force[:, 1], area)
+        stresses[strap_name, "shear"] = cuff_shear_kpa(force[:, 0], force[:, 2], area)
+    peaks = {key: float(values.max()) for key, values in stresses.items()}
+    outside = getattr(motion, "d2_outside_domain", None)
+    metrics = {
+        "centre_offset_peak_mm": _peak(np.asarray(centre_offset_mm, dtype=float)),
+        # Samples the d2 model evaluated outside its domain of validity (clamped or
+        # extrapolated: see --outside-domain); 0 for a measured d2.
+        "d2_outside_domain_fraction": (float(np.mean(outside)) if outside is not None
+                                       and len(outside) else 0.0),
+        "hand_disp_peak_mm": float(hand_disp_mm.max()),
+        "hand_disp_rms_mm": _rms(hand_disp_mm),
+        "hand_disp_axial_peak_mm": 1e3 * _peak(hand.displacement_m[:, 0]),
+        "hand_disp_normal_peak_mm": 1e3 * _peak(hand.displacement_m[:, 1]),
+        "hand_disp_lateral_peak_mm": 1e3 * _peak(hand.displacement_m[:, 2]),
+        "hand_force_peak_n": float(hand_force_n.max()),
+        "hand_force_rms_n": _rms(hand_force_n),
+        "hand_force_axial_peak_n": _peak(hand.force_n[:, 0]),
+        "hand_torque_peak_nm": float(hand.torque_magnitude_nm.max()),
+        "hand_pressure_peak_kpa": peaks["hand", "pressure"],
+        "hand_shear_peak_kpa": peaks["hand", "shear"],
+        "forearm_disp_peak_mm": float(1e3 * forearm.displacement_magnitude_m.max()),
+        "forearm_force_peak_n": float(forearm.force_magnitude_n.max()),
+        "forearm_torque_peak_nm": float(forearm.torque_magnitude_nm.max()),
+        "forearm_pressure_peak_kpa": peaks["forearm", "pressure"],
+        "forearm_shear_peak_kpa": peaks["forearm", "shear"],
+    }
+    for joint in loads.joints:
+        unit, scale, effort_unit = joint_units(joint)
+        metrics[f"{joint.name}_travel_{unit}"] = float(scale * np.ptp(joint.position))
+        if joint.follows is not None:
+            metrics[f"{joint.name}_error_peak_{unit}"] = scale * _peak(joint.position - joint.follows)
+        if joint.motor:
+            effort_name = "force" if joint.prismatic else "torque"
+            metrics[f"{joint.name}_{effort_name}_peak_{effort_unit}"] = _peak(joint.effort)
+    comfort = settings.comfort
+    metrics["comfort"], metrics["comfort_load"], metrics["comfort_strap"] = comfort_flag(
+        peaks, comfort)
+    for load in COMFORT_LOADS:
+        limits = comfort.thresholds_kpa()[load]
+        worst = max(peaks[strap, load] for strap in STRAPS)
+        metrics[f"comfort_{load}"] = comfort_level(worst, limits["discomfort"],
+                                                   limits["pain"])
+    metrics["comfort_thresholds_kpa"] = comfort.thresholds_kpa()
+    return metrics

@@ -1,0 +1,112 @@
+"""Quasi-static level: the passive degrees of freedom balanced at every sample.
+
+Whatever the plant leaves passive (a base floating on the forearm strap, motors switched
+off, a design's passive slides and rotations) settles at each sample where gravity, the
+straps and the design's springs balance: every generalized force on a passive velocity
+vanishes, the floating base's six included. Joints with Coulomb friction stick while the
+load on them stays within it and slide against it otherwise, so the answer depends on
+the path, sample after sample. Newton's method runs in a compiled kernel over the tree
+read from the plant (``misalign.plant.tree._kernels.quasi_static_balance``), each sample
+starting from the last. Rates and inertia are ignored: the limit of a slow motion, which
+the dynamic level approaches (tested). A sample that does not converge is reported by
+index and time, never returned.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from misalign.plant.tree import _kernels as tree_kernels
+from misalign.levels._case import EvaluationError, PlantTrajectory, StudyCase
+from misalign.levels._kinematic import evaluate_kinematic
+from misalign.plant.tree._kernels import FLOATING, PRISMATIC, REVOLUTE
+
+# Moments are divided by this lever (m) so force and moment residuals weigh alike.
+MOMENT_SCALE_M = 0.05
+# Converged when every residual is below this (N, or N m / MOMENT_SCALE_M): a
+# millionth of a newton, far below any strap force of interest.
+TOLERANCE_N = 1e-6
+MAX_ITERATIONS = 40
+FINITE_DIFFERENCE_STEP = 1e-7
+
+
+def passive_layout(case: StudyCase):
+    """The passive degrees of freedom as the kernel sees them: kinds, position and
+    velocity starts, Coulomb friction, and the starting unknowns."""
+    system = case.system
+    kinds, q_starts, v_starts, friction, x0 = [], [], [], [], []
+    coulomb = case.design.coulomb_friction(case.parameters)
+    q_guess, _ = case.prescribed_states(with_rates=False)
+    if system.floating_base:
+        kinds.append(FLOATING)
+        q_starts.append(system.base_body.floating_positions_start())
+        v_starts.append(system.base_body.floating_velocities_start_in_v())
+        friction.append(0.0)
+        x0.extend([0.0] * 6)
+    for joint in system.passive_joints:
+        kinds.append(PRISMATIC if joint.type_name() == "prismatic" else REVOLUTE)
+        q_starts.append(joint.position_start())
+        v_starts.append(joint.velocity_start())
+        friction.append(float(coulomb.get(joint.name(), 0.0)))
+        x0.append(q_guess[0, joint.position_start()])
+    return (np.array(kinds, dtype=np.int64), np.array(q_starts, dtype=np.int64),
+            np.array(v_starts, dtype=np.int64), np.array(friction), np.array(x0, dtype=float))
+
+
+def solve_quasi_static(case: StudyCase, *, start=None) -> PlantTrajectory:
+    """Quasi-static level; ``start`` optionally gives the unknowns at the first sample."""
+    if not case.system.has_passive_dofs:
+        return evaluate_kinematic(case, damping=False)
+    motion = case.motion
+    q, _ = case.prescribed_states(with_rates=False)
+    kinds, q_starts, v_starts, friction, x0 = passive_layout(case)
+    if start is not None:
+        x0 = np.asarray(start, dtype=float)
+    n = motion.samples
+    solution = np.zeros((n, x0.shape[0]))
+    generalized = np.zeros((n, case.tree.nv))
+    iterations = np.zeros(n, dtype=np.int64)
+    tree = case.tree
+    failed = tree_kernels.quasi_static_balance(
+        q, tree.tree, tree.frames, tree.bushings, tree.inertia, tree.gravity, kinds,
+        q_starts, v_starts, friction, x0, MOMENT_SCALE_M, TOLERANCE_N, MAX_ITERATIONS,
+        FINITE_DIFFERENCE_STEP, solution, generalized, iterations)
+    if failed >= 0 or not np.all(np.isfinite(q)):
+        bad = failed if failed >= 0 else int(np.argmax(~np.isfinite(q).all(axis=1)))
+        raise EvaluationError(
+            f"quasi-static balance of {case.design.name} did not converge at sample {bad} "
+            f"(t = {motion.time_s[bad]:.3f} s) within {MAX_ITERATIONS} Newton iterations: "
+            "check the straps' stiffness and the design's springs (a passive joint with "
+            "nothing to hold it has no balance)")
+    v = np.zeros((n, tree.nv))
+    efforts = -generalized[:, case.motor_velocity_indices()]
+    if case.system.drive == "passive":
+        efforts = np.zeros_like(efforts)
+    diagnostics = {"newton_iterations_max": int(iterations.max()),
+                   "newton_iterations_mean": float(iterations.mean())}
+    return PlantTrajectory(time_s=motion.time_s, positions=q, velocities=v, efforts=efforts,
+                           level="quasi-static", diagnostics=diagnostics)
+
+
+def equilibrium_at_start(case: StudyCase) -> np.ndarray:
+    """The plant's positions at rest on its straps at the motion's first sample."""
+    first = case_at_first_sample(case)
+    return solve_quasi_static(first).positions[0]
+
+
+def case_at_first_sample(case: StudyCase) -> StudyCase:
+    import dataclasses
+    motion = case.motion
+    first_motion = dataclasses.replace(motion, **{
+        name: np.asarray(getattr(motion, name))[:1] for name in
+        ("time_s", "d2_mm", "rud_rad", "fe_rad", "d2_rate_mm_s", "rud_rate_rad_s",
+         "fe_rate_rad_s")}, d2_outside_domain=None, d2_evaluation=None)
+    def first(law):
+        return {name: (values[:1], rates[:1]) for name, (values, rates) in law.items()}
+    return dataclasses.replace(case, motion=first_motion, law=first(case.law),
+                               human_law=first(case.human_law),
+                               human_centre_mm=case.human_centre_mm[:1])
+
+
+__all__ = ["EvaluationError", "solve_quasi_static", "equilibrium_at_start", "MOMENT_SCALE_M",
+           "TOLERANCE_N"]

@@ -1,0 +1,241 @@
+"""The kinematic tree of a configured plant, read once into flat arrays for compiled loops.
+
+``kinematic_tree(system, context)`` reads from the MultibodyPlant and the context that
+holds a study's parameters: every body in topological order with its inboard joint
+(type, axis, frame offsets), mass and centre of mass; the frames of interest and every
+LinearBushingRollPitchYaw (straps and a design's springs) with its constants; joint
+damping; gravity. Nothing is re-typed from the SDF files, so a new design needs no code
+here. The compiled functions in ``misalign.plant.tree._kernels`` walk these arrays for every
+sample; ``misalign.levels._oracle`` checks them against Drake's own per-sample evaluation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.tree import BodyIndex, ForceElementIndex, LinearBushingRollPitchYaw
+
+from misalign.plant.tree import _kernels as tree_kernels
+from misalign.plant.tree._kernels import FLOATING, PRISMATIC, REVOLUTE, WELD
+from misalign.util._errors import InputError
+
+JOINT_TYPES = {"weld": WELD, "revolute": REVOLUTE, "prismatic": PRISMATIC,
+               "quaternion_floating": FLOATING}
+
+
+@dataclass(frozen=True)
+class KinematicTree:
+    body_slots: dict          # BodyIndex -> slot in topological order
+    tree: tuple               # parent, joint_type, ..., R_MB, p_MB, fixed, plain (see kernels)
+    frames: tuple             # frame_body, R_BF, p_BF, [frames the loads need]
+    frame_slots: dict         # FrameIndex -> slot
+    bushings: tuple           # frame A slots, frame C slots, constants (k012 d012 kxyz dxyz)
+    bushing_slots: dict       # ForceElementIndex -> slot
+    inertia: tuple            # mass, com_B
+    joint_damping: np.ndarray  # (nv,) viscous damping per velocity
+    gravity: np.ndarray
+    nq: int
+    nv: int
+
+    def frame(self, frame) -> int:
+        return self.frame_slots[frame.index()]
+
+    def body(self, body) -> int:
+        return self.body_slots[body.index()]
+
+    def bushing(self, bushing) -> int:
+        return self.bushing_slots[bushing.index()]
+
+
+def _pose_arrays(X):
+    return X.rotation().matrix(), X.translation()
+
+
+def kinematic_tree(system, context) -> KinematicTree:
+    """Read the configured plant into a KinematicTree (see the module docstring)."""
+    plant = system.plant
+    world = plant.world_body().index()
+    inboard = {}
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        inboard[joint.child_body().index()] = joint
+
+    def depth(body_index):
+        d = 0
+        while body_index != world:
+            body_index = inboard[body_index].parent_body().index()
+            d += 1
+        return d
+
+    bodies = sorted((BodyIndex(i) for i in range(plant.num_bodies()) if BodyIndex(i) != world),
+                    key=lambda b: (depth(b), int(b)))
+    slots = {b: k for k, b in enumerate(bodies)}
+    nb = len(bodies)
+    parent = np.full(nb, -1, dtype=np.int64)
+    joint_type = np.zeros(nb, dtype=np.int64)
+    joint_q = np.zeros(nb, dtype=np.int64)
+    joint_v = np.zeros(nb, dtype=np.int64)
+    axis = np.zeros((nb, 3))
+    R_PF = np.empty((nb, 3, 3))
+    p_PF = np.empty((nb, 3))
+    R_MB = np.empty((nb, 3, 3))
+    p_MB = np.empty((nb, 3))
+    mass = np.empty(nb)
+    com = np.empty((nb, 3))
+    fixed = np.zeros(nb, dtype=np.bool_)
+    plain = np.zeros(nb, dtype=np.int64)
+    for k, b in enumerate(bodies):
+        joint = inboard[b]
+        kind = JOINT_TYPES.get(joint.type_name())
+        if kind is None:
+            raise InputError(f"joint {joint.name()}: type {joint.type_name()} is not supported "
+                             "(weld, revolute, prismatic and floating joints are)")
+        parent_index = joint.parent_body().index()
+        parent[k] = slots.get(parent_index, -1)
+        # Welded (through welds) to the world: never moves.
+        fixed[k] = kind == WELD and (parent[k] < 0 or fixed[parent[k]])
+        joint_type[k] = kind
+        joint_q[k] = joint.position_start()
+        joint_v[k] = joint.velocity_start()
+        X_PF = joint.frame_on_parent().CalcPoseInBodyFrame(context)
+        if kind == WELD:
+            X_PF = X_PF @ joint.X_FM()
+        elif kind == REVOLUTE:
+            axis[k] = joint.revolute_axis()
+        elif kind == PRISMATIC:
+            axis[k] = joint.translation_axis()
+        X_MB = joint.frame_on_child().CalcPoseInBodyFrame(context).inverse()
+        R_PF[k], p_PF[k] = _pose_arrays(X_PF)
+        R_MB[k], p_MB[k] = _pose_arrays(X_MB)
+        # Exactly unrotated joint frames let the kernels skip rotation products.
+        identity = np.eye(3)
+        plain[k] = ((1 if np.array_equal(R_PF[k], identity) else 0)
+                    | (2 if np.array_equal(R_MB[k], identity) and not p_MB[k].any() else 0))
+        inertia = plant.get_body(b).CalcSpatialInertiaInBodyFrame(context)
+        mass[k] = inertia.get_mass()
+        com[k] = inertia.get_com()
+
+    bushing_elements = [plant.get_force_element(ForceElementIndex(i))
+                        for i in range(plant.num_force_elements())]
+    bushing_elements = [e for e in bushing_elements if isinstance(e, LinearBushingRollPitchYaw)]
+    frames = {}
+    for element in bushing_elements:
+        for frame in (element.frameA(), element.frameC()):
+            frames.setdefault(frame.index(), frame)
+    # The frames the loads need come first (bushings, the rigid mount's cuff): the
+    # kernels update only those per sample; the rest are for drawing.
+    frames.setdefault(system.frame("exo_forearm_cuff").index(), system.frame("exo_forearm_cuff"))
+    hot = len(frames)
+    for frame in system.frames.values():
+        frames.setdefault(frame.index(), frame)
+    frame_list = list(frames.values())
+    frame_body = np.empty(len(frame_list), dtype=np.int64)
+    R_BF = np.empty((len(frame_list), 3, 3))
+    p_BF = np.empty((len(frame_list), 3))
+    for k, frame in enumerate(frame_list):
+        if frame.body().index() == world:
+            raise InputError(f"frame {frame.name()}: frames on the world body are not supported")
+        frame_body[k] = slots[frame.body().index()]
+        R_BF[k], p_BF[k] = _pose_arrays(frame.CalcPoseInBodyFrame(context))
+    frame_slots = {frame.index(): k for k, frame in enumerate(frame_list)}
+
+    bushing_A = np.array([frame_slots[e.frameA().index()] for e in bushing_elements],
+                         dtype=np.int64)
+    bushing_C = np.array([frame_slots[e.frameC().index()] for e in bushing_elements],
+                         dtype=np.int64)
+    constants = np.array([np.concatenate([
+        e.GetTorqueStiffnessConstants(context), e.GetTorqueDampingConstants(context),
+        e.GetForceStiffnessConstants(context), e.GetForceDampingConstants(context)])
+        for e in bushing_elements]).reshape(len(bushing_elements), 12)
+
+    damping = np.zeros(plant.num_velocities())
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_velocities() > 0:
+            start = joint.velocity_start()
+            damping[start:start + joint.num_velocities()] = joint.GetDampingVector(context)
+
+    return KinematicTree(
+        body_slots=slots,
+        tree=(parent, joint_type, joint_q, joint_v, axis, R_PF, p_PF, R_MB, p_MB, fixed,
+              plain),
+        frames=(frame_body, R_BF, p_BF, np.array([hot], dtype=np.int64)),
+        frame_slots=frame_slots,
+        bushings=(bushing_A, bushing_C, constants),
+        bushing_slots={e.index(): k for k, e in enumerate(bushing_elements)},
+        inertia=(mass, com), joint_damping=damping,
+        gravity=np.array(plant.gravity_field().gravity_vector(), dtype=float),
+        nq=plant.num_positions(), nv=plant.num_velocities())
+
+
+@dataclass(frozen=True)
+class StateLoads:
+    """What one pass over a set of states gives (see ``evaluate_states``)."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    generalized: np.ndarray       # (N, nv)
+    displacement: np.ndarray      # (N, straps, 3) p_AoCo_A
+    force: np.ndarray             # (N, straps, 3) on C, in A
+    torque: np.ndarray            # (N, straps, 3) on C about Co, in A
+    root_force: np.ndarray        # (N, 3) subtree load in the frame's axes (or zeros)
+    root_moment: np.ndarray       # (N, 3) about the frame's origin
+
+
+def evaluate_states(tree: KinematicTree, q, v, bushing_slots=(), *, root_slot=-1,
+                    frame_slot=0, velocities=None, with_velocity=True) -> StateLoads:
+    """One compiled pass over the states: generalized forces (of every velocity, or of
+    the indices in ``velocities`` only), the listed bushings' loads and (``root_slot``
+    >= 0) the static load on a subtree, about and in a frame."""
+    q, v = _states(tree, q, v)
+    n, count = q.shape[0], len(bushing_slots)
+    generalized = np.empty((n, tree.nv))
+    displacement = np.empty((n, count, 3))
+    force = np.empty((n, count, 3))
+    torque = np.empty((n, count, 3))
+    root_force = np.zeros((n, 3))
+    root_moment = np.zeros((n, 3))
+    wanted = np.ones(tree.nv, dtype=np.bool_)
+    if velocities is not None:
+        wanted[:] = False
+        wanted[np.asarray(velocities, dtype=np.int64)] = True
+    tree_kernels.evaluate_states(q, v, with_velocity, tree.tree, tree.frames, tree.bushings,
+                                 tree.inertia, tree.gravity, tree.joint_damping,
+                                 np.asarray(bushing_slots, dtype=np.int64), int(root_slot),
+                                 int(frame_slot), wanted, generalized, displacement, force, torque,
+                                 root_force, root_moment)
+    return StateLoads(positions=q, velocities=v, generalized=generalized,
+                      displacement=displacement, force=force, torque=torque,
+                      root_force=root_force, root_moment=root_moment)
+
+
+def generalized_forces(tree: KinematicTree, q, v, *, with_velocity=True):
+    """(N, nv) generalized forces of gravity, bushings and joint damping at each state."""
+    return evaluate_states(tree, q, v, with_velocity=with_velocity).generalized
+
+
+def bushing_readout(tree: KinematicTree, q, v, bushing_slots, *, with_velocity=True):
+    """p_AoCo_A, force on C, torque on C about Co (in A) of each listed bushing:
+    three (N, len(bushing_slots), 3) arrays."""
+    loads = evaluate_states(tree, q, v, bushing_slots, with_velocity=with_velocity)
+    return loads.displacement, loads.force, loads.torque
+
+
+def frame_poses(tree: KinematicTree, q):
+    """(R_WF (N, nf, 3, 3), p_WF (N, nf, 3)) of every frame in the tree."""
+    q = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
+    nf = tree.frames[0].shape[0]
+    R = np.empty((q.shape[0], nf, 3, 3))
+    p = np.empty((q.shape[0], nf, 3))
+    tree_kernels.frame_poses(q, tree.tree, tree.frames, R, p)
+    return R, p
+
+
+def _states(tree, q, v):
+    q = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
+    v = np.ascontiguousarray(np.atleast_2d(v), dtype=float)
+    if q.shape != (q.shape[0], tree.nq) or v.shape != (q.shape[0], tree.nv):
+        raise ValueError(f"states must be (N, {tree.nq}) positions and (N, {tree.nv}) "
+                         f"velocities, got {q.shape} and {v.shape}")
+    return q, v

@@ -1,0 +1,395 @@
+"""Running studies: trajectory -> wrist model -> plant -> level -> readout -> metrics.
+
+The library behind ``python -m misalign.study`` and ``python -m misalign.view`` (they
+only parse arguments and report errors; see ``misalign.cli._common``). A study is one or more
+cases: every selected design on the same trajectory and settings, for every selected
+d2 model and human model. ``run_study`` returns the cases; ``write_study`` writes one case's files,
+``misalign.runs._comparison`` the comparison of several.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from misalign import __version__
+from misalign.util._errors import InputError
+from misalign.levels._case import EvaluationError, PlantTrajectory, StudyCase
+from misalign.levels._evaluate import prepare_case
+from misalign.d2 import (D2_MODEL_NAMES, D2DomainError, D2ImplausibleError, D2PoleError,
+                         d2_model_by_name, sensitivity)
+from misalign.plant.designs import DESIGNS, design_by_name
+from misalign.levels._case import LevelError
+from misalign.levels._evaluate import case_level, evaluate, tuning_objective
+from misalign.levels._metrics import study_metrics
+from misalign.trajectory.motion import WristMotion, wrist_motion
+from misalign.levels._readout import Loads, read_loads
+from misalign.levels._segments import evaluate_by_segment, recording_columns, with_segment_rates
+from misalign.plant._settings import validate_settings
+from misalign.settings._study import SettingsError, StudySettings
+from misalign.runs._recording import StudyError, TrajectoryAhead, load_study_trajectory
+from misalign.trajectory import Trajectory, TrajectoryError
+
+# What the user must know when a study runs on the paper's printed regression.
+PAPER_READING_NOTES = {
+    "published-extension-positive":
+        "d2 model: Yu & Xu's eq. (fit_d) read with FE extension-positive; as printed "
+        "(flexion-positive, Table I) it has a pole inside the protocol range and rises "
+        "with flexion, against the paper's own text (see README)",
+}
+
+
+@dataclass
+class StudyRun:
+    """One case of a study: a design and a d2 model on the study's trajectory."""
+
+    settings: StudySettings
+    design: object
+    trajectory: Trajectory
+    motion: WristMotion
+    case: StudyCase
+    plant_trajectory: PlantTrajectory
+    loads: Loads
+    metrics: dict
+    d2_model_name: str
+    level: str
+    # The d2 model's domain evaluation and sensitivity (empty when d2 was measured).
+    d2_facts: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def exo_centre_mm(self):
+        return self.case.centre_mm
+
+    @property
+    def human_name(self):
+        return self.case.human_model.name
+
+
+def versions():
+    import importlib.metadata
+    found = {"misalign": __version__, "python": sys.version.split()[0]}
+    for package in ("drake", "numpy", "scipy", "numba"):
+        try:
+            found[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            found[package] = "unknown"
+    return found
+
+
+def _selected(selection: str, registry, kind):
+    """Names of ``registry`` from "all", a name, or a comma list (order kept, no
+    repeats); StudyError naming the unknown ones."""
+    names = list(registry) if selection.strip() == "all" else [
+        name.strip() for name in selection.split(",") if name.strip()]
+    unknown = [name for name in names if name not in registry]
+    if unknown or not names:
+        raise StudyError(f"unknown {kind} {', '.join(unknown) or repr(selection)} "
+                         f"(known: {', '.join(registry)}, or all)")
+    return list(dict.fromkeys(names))
+
+
+def selected_designs(selection: str):
+    """Design names from "all", a name, or a comma list (order kept, no repeats)."""
+    return _selected(selection, DESIGNS, "design")
+
+
+def selected_humans(selection: str):
+    """Human model names from "all", a name, or a comma list (order kept, no repeats)."""
+    from misalign.plant.humans import HUMANS
+    return _selected(selection, HUMANS, "human model")
+
+
+def selected_d2_models(selection: str):
+    if selection.strip() == "all":
+        return list(D2_MODEL_NAMES)
+    names = [name.strip() for name in selection.split(",") if name.strip()]
+    if not names:
+        raise StudyError(f"no d2 model in {selection!r}")
+    return list(dict.fromkeys(names))
+
+
+def prepare_motion(settings: StudySettings, trajectory: Trajectory, d2_model_name=None,
+                   report=None):
+    """(motion, aligned exo centre mm, d2 model, its name): the wrist-model stage."""
+    name = d2_model_name or settings.d2_model
+    try:
+        d2_model = d2_model_by_name(name)
+    except ValueError as error:
+        raise StudyError(str(error)) from None
+    try:
+        motion = wrist_motion(trajectory.time_s, trajectory.rud_rad, trajectory.fe_rad,
+                              d2_model=d2_model, d2_mm=trajectory.d2_mm,
+                              outside_domain=settings.outside_domain)
+    except (D2PoleError, D2DomainError, D2ImplausibleError) as error:
+        where = ""
+        if getattr(error, "index", None) is not None:
+            where = f" at t = {trajectory.time_s[error.index]:.3f} s"
+        advice = ""
+        message = str(error).splitlines()[0]
+        if isinstance(error, D2PoleError):
+            # The library's advice (allow_pole=True) is not a flag of the study.
+            message = message.replace("; pass allow_pole=True to evaluate anyway", "")
+            advice = ("; --outside-domain clamp (the default) keeps the model inside its "
+                      "domain, away from the pole")
+        if isinstance(error, D2DomainError):
+            advice = ("; --outside-domain clamp evaluates such samples at the nearest point "
+                      "of the domain (marked in the outputs)")
+        raise StudyError(f"{trajectory.source}: d2 model {name!r} is unusable on this "
+                         f"trajectory{where}: {message}{advice}") from None
+    # A recording split at its gaps: rates within each segment (misalign.levels._segments).
+    motion = with_segment_rates(motion, trajectory.segments)
+    evaluation = motion.d2_evaluation
+    if report is not None and evaluation is not None and evaluation.n_outside:
+        first = evaluation.first_outside
+        treatment = {"clamp": "evaluated at the nearest point of the domain",
+                     "extrapolate": "extrapolated"}[settings.outside_domain]
+        report(f"d2 model {name}: {evaluation.n_outside} of {evaluation.n_samples} samples "
+               f"({100 * evaluation.fraction_outside:.1f} %) lie outside its domain of "
+               f"validity (first at t = {trajectory.time_s[first]:.3f} s) and were "
+               f"{treatment}; they are marked in the d2_outside_domain column")
+    if settings.exo.centre_mm is not None:
+        centre_mm = settings.exo.centre_mm
+    else:
+        # Aligned at neutral: where the wrist's centre is with both angles zero.
+        centre_mm = motion.neutral_d2_mm
+    return motion, centre_mm, d2_model, getattr(d2_model, "name", name)
+
+
+def run_case(settings: StudySettings, design, trajectory: Trajectory, *, d2_model_name=None,
+             fallback=False, report=None) -> StudyRun:
+    """One design with one d2 model on a loaded trajectory."""
+    motion, centre_mm, d2_model, d2_name = prepare_motion(settings, trajectory, d2_model_name,
+                                                          report=report)
+    try:
+        case = prepare_case(design, settings, motion, d2_model=d2_model, centre_mm=centre_mm,
+                            objective=tuning_objective(settings, motion, settings.level))
+        level = case_level(case, settings.level, fallback=fallback)
+        # Segment by segment when split, or when time does not start at 0 (a window: the
+        # dynamic level simulates from t = 0 on the motion's own time base).
+        if len(trajectory.segments) > 1 or trajectory.time_s[0] != 0.0:
+            plant_trajectory, loads = evaluate_by_segment(case, level, trajectory.segments,
+                                                          report=report)
+        else:
+            plant_trajectory = evaluate(case, level, report=report)
+            loads = None
+    except LevelError as error:
+        raise StudyError(str(error)) from None
+    if report is not None:
+        for note in case.preparation.notes:
+            report(note)
+    if loads is None:
+        loads = read_loads(case, plant_trajectory)
+    metrics = study_metrics(motion, loads, settings, case.centre_offset_mm)
+    _refuse_non_finite(design, level, motion, loads, metrics)
+    d2_facts = {}
+    if motion.d2_evaluation is not None:
+        d2_facts = {"domain": motion.d2_evaluation.summary(),
+                    "sensitivity": sensitivity(d2_model, motion.rud_rad, motion.fe_rad).summary()}
+    return StudyRun(settings=settings, design=design, trajectory=trajectory, motion=motion,
+                    case=case, plant_trajectory=plant_trajectory, loads=loads,
+                    metrics=metrics, d2_model_name=d2_name, level=level, d2_facts=d2_facts)
+
+
+def _refuse_non_finite(design, level, motion, loads, metrics):
+    """Every number that leaves a study is finite: an output that would not be is a
+    refused run (naming the quantity and the first time), never a written one."""
+    arrays = {"hand strap force": loads.hand.force_n, "hand strap displacement":
+              loads.hand.displacement_m, "forearm load": loads.forearm.force_n,
+              "forearm moment": loads.forearm.torque_nm, "d2": motion.d2_mm}
+    arrays.update({f"{joint.name} effort": joint.effort for joint in loads.joints})
+    for name, values in arrays.items():
+        finite = np.isfinite(np.asarray(values, dtype=float))
+        if not finite.all():
+            row = int(np.argmin(finite.reshape(len(finite), -1).all(axis=1)))
+            raise EvaluationError(f"{design.name} at the {level} level: {name} is not finite "
+                                  f"at t = {motion.time_s[row]:.3f} s (sample {row}); check "
+                                  "the settings for values out of physical range")
+    for key, value in metrics.items():
+        if isinstance(value, float) and not np.isfinite(value):
+            raise EvaluationError(f"{design.name} at the {level} level: metric {key} is not "
+                                  "finite; check the settings for values out of physical range")
+
+
+def run_study(settings: StudySettings, report=None, *, fallback=False,
+              trajectory_ahead: TrajectoryAhead | None = None) -> list:
+    """Every selected design x d2 model on the study's trajectory; a list of StudyRun.
+
+    ``trajectory_ahead``: the same settings' recording already loading on a thread
+    (misalign.runs._recording), taken where this would load it.
+
+    A design with passive degrees of freedom asked for the kinematic level runs at the
+    quasi-static level instead (with a note) in a comparison or when ``fallback``; a
+    single design on its own is refused, since the user asked for a level it cannot
+    have."""
+    settings = validate_settings(settings)
+    designs = [design_by_name(name) for name in selected_designs(settings.design)]
+    d2_names = selected_d2_models(settings.d2_model)
+    humans = selected_humans(settings.human)
+    comparison = (fallback or len(designs) > 1 or len(d2_names) > 1 or len(humans) > 1
+                  or settings.d2_model.strip() == "all")
+    # Everything that can be refused is checked before any note or any case runs.
+    for name in d2_names:
+        try:
+            d2_model_by_name(name)
+        except ValueError as error:
+            raise StudyError(str(error)) from None
+    passive = [d for d in designs if case_has_passive(d, settings)]
+    if settings.level == "kinematic" and passive and not comparison:
+        from misalign.levels._kinematic import passive_description
+        from misalign.plant._system import system_for
+        system = system_for(passive[0], settings.resolved_mount, settings.drive,
+                            settings.gravity_in_forearm_m_s2)
+        raise StudyError(f"level kinematic needs every degree of freedom prescribed; "
+                         f"{passive[0].name} has {passive_description(system)} "
+                         "(use --level quasi-static or dynamic)")
+    if trajectory_ahead is not None:
+        # numba's one-time set-up meanwhile, on this core (the read releases the GIL).
+        from misalign.plant.tree._kernels import load_compiled_kernels
+        load_compiled_kernels()
+        trajectory = trajectory_ahead.take(report)
+    else:
+        trajectory = load_study_trajectory(settings, report=report)
+    if trajectory.d2_mm is None:
+        d2_names = usable_d2_models(settings, trajectory, d2_names,
+                                    skip_unusable=settings.d2_model.strip() == "all",
+                                    report=report)
+    if report is not None and trajectory.d2_mm is None:
+        for name in d2_names:
+            if name in PAPER_READING_NOTES:
+                report(PAPER_READING_NOTES[name])
+    if comparison and settings.level == "kinematic" and passive and report is not None:
+        report(f"level kinematic needs every degree of freedom prescribed: "
+               f"{', '.join(d.name for d in passive)} run(s) at the quasi-static level instead")
+    runs = []
+    for d2_name in d2_names:
+        for human in humans:
+            case_settings = dataclasses.replace(settings, d2_model=d2_name, human=human)
+            for design in designs:
+                runs.append(run_case(case_settings, design, trajectory,
+                                     d2_model_name=d2_name, fallback=comparison,
+                                     report=report))
+    return runs
+
+
+def usable_d2_models(settings, trajectory, names, *, skip_unusable, report=None):
+    """The d2 models that can be evaluated on the trajectory. Asked by name, an unusable
+    one is an error; under ``--d2-model all`` (which includes the paper's printed law,
+    with its pole, as a demonstration) it is left out with a note."""
+    usable = []
+    for name in names:
+        try:
+            prepare_motion(settings, trajectory, name)
+        except StudyError as error:
+            if not skip_unusable:
+                raise
+            if report is not None:
+                report(f"--d2-model all: left out {name}: {one_line_of(error)}")
+            continue
+        usable.append(name)
+    if not usable:
+        raise StudyError(f"{trajectory.source}: no d2 model is usable on this trajectory")
+    return usable
+
+
+def one_line_of(error) -> str:
+    text = str(error)
+    return text.splitlines()[0] if text else type(error).__name__
+
+
+def case_has_passive(design, settings) -> bool:
+    from misalign.plant._system import system_for
+    system = system_for(design, settings.resolved_mount, settings.drive,
+                        settings.gravity_in_forearm_m_s2)
+    return system.has_passive_dofs
+
+
+def _jsonable_scalars(mapping):
+    result = {}
+    for key, value in mapping.items():
+        if isinstance(value, (np.floating, float)):
+            result[key] = float(value)
+        elif isinstance(value, (np.integer, int)) and not isinstance(value, bool):
+            result[key] = int(value)
+        elif isinstance(value, (str, bool)) or value is None:
+            result[key] = value
+    return result
+
+
+def summary_of(run: StudyRun) -> dict:
+    case = run.case
+    description = run.design.describe(case.plant, case.system.exo, case.parameters)
+    return {
+        "design": run.design.name,
+        "design_summary": run.design.summary,
+        "mode": run.settings.mode,
+        "mount": case.system.mount,
+        "drive": case.system.drive,
+        "level": run.level,
+        "human_model": run.human_name,
+        "human_model_summary": case.human_model.summary,
+        "human_model_facts": case.human_model.facts(case.human_centre_mm),
+        "d2_model": run.d2_model_name,
+        "d2_source": run.motion.d2_source,
+        "d2_model_facts": run.d2_facts,
+        "trajectory": run.trajectory.source,
+        "trajectory_notes": list(run.trajectory.notes),
+        # Segments of a recording split at its gaps (count, kept_s, dropped), the time
+        # window, calibration offsets and clamped rows: what loading did, as numbers.
+        "segments": run.trajectory.facts.get("segments", {"count": 1}),
+        "recording": {key: value for key, value in run.trajectory.facts.items()
+                      if key != "segments"},
+        "samples": run.motion.samples,
+        "duration_s": run.trajectory.duration_s,
+        "exo_centre_mm": case.centre_mm,
+        "design_facts": {**description, **_jsonable_scalars(case.preparation.facts)},
+        "metrics": run.metrics,
+        "diagnostics": _jsonable_scalars(run.plant_trajectory.diagnostics),
+        "versions": versions(),
+        "design_parameters": case.parameters.to_dict(),
+        "parameters": run.settings.to_dict(),
+    }
+
+
+def plot_title(run: StudyRun) -> str:
+    return (f"{run.design.name}, {run.settings.mode} ({run.case.system.mount} mount), "
+            f"{run.level}; human {run.human_name}, d2 model {run.d2_model_name}")
+
+
+def fill_case_directory(run: StudyRun, directory, plotter=None):
+    from misalign.runs._report import timeseries_columns, write_case_files
+    columns = recording_columns(
+        timeseries_columns(run.motion, run.loads, run.settings, run.case.centre_offset_mm),
+        run.trajectory)
+    write_case_files(directory, columns=columns, summary=summary_of(run),
+                     plot_title=plot_title(run),
+                     timeseries_format=run.settings.timeseries_format, plotter=plotter)
+
+
+def write_study(run: StudyRun, out_dir, plotter=None) -> Path:
+    """One case's files, atomically, into out_dir (``plotter``: see
+    ``misalign.runs._report.write_case_files``)."""
+    from misalign.runs._report import replace_directory
+    return replace_directory(out_dir, lambda staging: fill_case_directory(
+        run, staging, plotter=plotter))
+
+
+def format_metrics(run: StudyRun) -> str:
+    rows = [(key, value) for key, value in run.metrics.items() if not isinstance(value, dict)]
+    width = max(len(key) for key, _ in rows)
+    lines = [f"misalign study: {run.design.name}, {run.settings.mode} "
+             f"({run.case.system.mount} mount), {run.level}, human {run.human_name}, "
+             f"d2 model {run.d2_model_name}, "
+             f"{run.motion.samples} samples, exo centre {run.exo_centre_mm:.2f} mm"]
+    for key, value in rows:
+        text = f"{value:10.4f}" if isinstance(value, float) else f"{value:>10}"
+        lines.append(f"  {key:<{width}}  {text}")
+    return "\n".join(lines)
+
+
+# Every error a command reports as one line with exit status 2 (bad input or numerical
+# trouble); anything else is a bug and keeps its traceback.
+INPUT_ERRORS = (InputError, EvaluationError)

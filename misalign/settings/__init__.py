@@ -1,0 +1,37 @@
+"""The settings layer: typed study settings loaded from TOML, their physical ranges, the recording table and the errors that name a file and field."""
+
+from misalign.util._lazy import lazy_exports
+
+_EXPORTS = {
+    "Anthropometry": "_study",
+    "COMFORT_LOADS": "_study",
+    "ComfortSettings": "_study",
+    "ExoSettings": "_study",
+    "GAP_POLICIES": "_recording",
+    "LEVELS": "_study",
+    "MODES": "_study",
+    "MODE_DRIVE_MOUNT": "_study",
+    "MOUNTS": "_study",
+    "OUTSIDE_DOMAIN_POLICIES": "_study",
+    "POSTURES": "_study",
+    "POSTURE_GRAVITY_M_S2": "_study",
+    "PostureGravity": "_study",
+    "README_MARKERS": "_ranges",
+    "Range": "_ranges",
+    "RecordingSettings": "_recording",
+    "SettingsError": "_errors",
+    "StrapSettings": "_study",
+    "StudySettings": "_study",
+    "TIMESERIES_FORMATS": "_study",
+    "bounded": "_ranges",
+    "field_range": "_ranges",
+    "input_ranges_markdown": "_ranges",
+    "load_settings": "_study",
+    "range_violation": "_ranges",
+    "replace": "_study",
+    "validate": "_study",
+    "validate_comfort": "_study",
+    "validate_recording": "_recording",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

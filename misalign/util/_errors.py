@@ -1,0 +1,11 @@
+"""The root of the library's bad-input errors.
+
+An ``InputError`` says the user's input is wrong (a file, a row, a field, a flag) and
+names it: the commands print it as one line and exit with status 2. Every other
+exception is a defect of misalign and is reported as one (exit status 1, with the
+traceback kept). It is a ``ValueError`` so that code catching bad values keeps working.
+"""
+
+
+class InputError(ValueError):
+    """Bad input; the message names the file, row or field."""
