@@ -168,11 +168,11 @@ def run_cohort_study(study: StudyFile, out_dir, *, workers=None, scheduler=None,
         for spec in study.optimise:
             from misalign.batch._optimise import run_optimisation
 
-            def evaluate(requested):
+            def evaluate(requested, kind=spec.kind):
                 optimisation_ids.extend(case.case_id for case in requested)
                 todo = [case for case in requested if not table.done(case.case_id)]
                 # One objective evaluation is one cohort: too short for a progress bar.
-                run(todo, f"optimise {spec.kind}", quiet=True,
+                run(todo, f"optimise {kind}", quiet=True,
                     size=max(1, math.ceil(len(todo) / (2 * n_workers))))
                 return [table.rows[case.case_id] for case in requested]
 

@@ -33,7 +33,6 @@ import importlib.resources
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (JointActuatorIndex, LinearBushingRollPitchYaw,

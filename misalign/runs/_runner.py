@@ -30,9 +30,9 @@ from misalign.trajectory.motion import WristMotion, wrist_motion
 from misalign.levels._readout import Loads, read_loads
 from misalign.levels._segments import evaluate_by_segment, recording_columns, with_segment_rates
 from misalign.plant._settings import validate_settings
-from misalign.settings._study import SettingsError, StudySettings
+from misalign.settings._study import StudySettings
 from misalign.runs._recording import StudyError, TrajectoryAhead, load_study_trajectory
-from misalign.trajectory import Trajectory, TrajectoryError
+from misalign.trajectory import Trajectory
 
 # What the user must know when a study runs on the paper's printed regression.
 PAPER_READING_NOTES = {

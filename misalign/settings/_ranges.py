@@ -120,7 +120,7 @@ def input_ranges_markdown(settings_cls, designs) -> str:
     rows = _rows(settings_cls, "", {})
     # Designs share fields (every fixed-axis derivative has its masses): one row per
     # (field, range), naming the designs that have it.
-    shared = {}
+    shared: dict[tuple, list[str]] = {}
     for name, design in designs.items():
         for field, text, default, why in _rows(design.Parameters, "", {}):
             shared.setdefault((field, text, default, why), []).append(name)

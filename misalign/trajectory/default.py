@@ -16,7 +16,7 @@ from misalign.trajectory.writing import write_trajectory_csv
 
 __all__ = ["protocol_default_trajectory", "default_trajectory_path",
            "write_default_trajectory", "DEFAULT_TRAJECTORY_FILE_NAME",
-           "DEFAULT_TRAJECTORY_COMMENTS", "main"]
+           "DEFAULT_TRAJECTORY_COMMENTS"]
 
 DEFAULT_TRAJECTORY_FILE_NAME = "protocol_trial.csv"
 
