@@ -120,16 +120,17 @@ def test_every_numeric_field_refuses_values_outside_its_range(table_path, name, 
     assert name in message and declared.text() in message and "\n" not in message
 
 
-def test_readme_input_range_table_is_the_generated_one():
-    """README's table is what python -m misalign.settings._ranges prints from the fields' metadata."""
+def test_documented_input_range_table_is_the_generated_one():
+    """docs/reference.md's table is what python -m misalign.cli.ranges prints from the fields' metadata."""
     from pathlib import Path
 
     from misalign.settings._ranges import README_MARKERS, input_ranges_markdown
-    readme = (Path(__file__).parent.parent / "README.md").read_text()
-    start, end = (readme.index(marker) for marker in README_MARKERS)
-    shown = readme[start + len(README_MARKERS[0]):end].strip()
+    page = (Path(__file__).parent.parent / "docs" / "reference.md").read_text()
+    start, end = (page.index(marker) for marker in README_MARKERS)
+    shown = page[start + len(README_MARKERS[0]):end].strip()
     assert shown == input_ranges_markdown(StudySettings, DESIGNS), (
-        "README's input-range table is stale: paste the output of python -m misalign.settings._ranges")
+        "docs/reference.md's input-range table is stale: paste the output of "
+        "python -m misalign.cli.ranges between its markers")
 
 
 def _toml(table_path, name, value):

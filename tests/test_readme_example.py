@@ -1,4 +1,4 @@
-"""README's "Adding a design" example, run as written: a new design costs an SDF and a
+"""The "Adding a design" example of docs/designs.md, run as written: a new design costs an SDF and a
 small class, and the engine (kinematic tree, quasi-static balance, readout) takes it."""
 
 import re
@@ -11,11 +11,11 @@ from misalign.plant.designs import DESIGNS
 from misalign.runs._runner import run_study
 from misalign.settings._study import StudySettings
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+DESIGNS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "designs.md"
 
 
 def _example_code():
-    text = README.read_text()
+    text = DESIGNS_PAGE.read_text()
     section = text[text.index("## Adding a design"):]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
@@ -23,7 +23,7 @@ def _example_code():
 def test_readme_design_example_runs_and_balances():
     namespace = {}
     try:
-        exec(compile(_example_code(), "README.md", "exec"), namespace)
+        exec(compile(_example_code(), "docs/designs.md", "exec"), namespace)
         design = DESIGNS["fe_only"]
         (run,) = run_study(StudySettings(design="fe_only", level="quasi-static"))
         case = run.case
