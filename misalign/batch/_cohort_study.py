@@ -119,6 +119,9 @@ def _warm():
 def run_cohort_study(study: StudyFile, out_dir, *, workers=None, scheduler=None,
                      report=None, progress_stream=None, after_batch=None) -> CohortRun:
     """Run (or resume) a study file into ``out_dir``; see the module docstring."""
+    # Long: the study's phases in the order they run (cluster, cases, optimisations,
+    # tables, report), each timed into run.json; split, the phases' shared state (the
+    # journal, the cluster, the timings) would travel through every call.
     started = time.perf_counter()
     out_dir = Path(out_dir)
     fingerprint = study.fingerprint()

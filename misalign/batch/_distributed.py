@@ -16,7 +16,7 @@ The local cluster's workers are spawned: each re-imports the parent's main modul
 ran about 2.2x slower on 2 workers (measured, cause inside numba/distributed not
 found), so the ``misalign.study`` command imports the library lazily; a script that
 runs a study file should keep its misalign imports under ``if __name__ == "__main__":``
-too (README).
+too (docs/studies.md).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 ``load_study_file(path)`` reads and validates a study file into a frozen ``StudyFile``;
 anything wrong is one ``SettingsError`` line naming the file and the field, raised
-before any case runs. The format (README, "Cohorts, sweeps and optimisation")::
+before any case runs. The format (docs/file-formats.md, "Study files")::
 
     name = "stiffness-sweep"          # default: the file's stem
     seed = 0                          # every draw of the cohort derives from it

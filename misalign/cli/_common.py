@@ -67,6 +67,7 @@ def human_help() -> str:
 
 def add_study_arguments(parser):
     """The flags that define a study (shared by both commands)."""
+    # Long: one add_argument per flag, each with its help in physical terms: a table.
     from misalign.d2 import D2_MODEL_NAMES
     parser.add_argument("--design", default=None, metavar="NAME[,NAME...]|all|list",
                         help=design_help())
@@ -115,7 +116,7 @@ def add_study_arguments(parser):
         help="the horizontal forearm's pronation-supination, which sets gravity in the "
              "forearm frame: thumb-up (default; neutral, gravity ulnar +Y0), palm-down "
              "(gravity volar +Z0), palm-up (gravity dorsal -Z0). The paper's set-up reads "
-             "either way (see README). Replaces the config's posture and its "
+             "either way (see docs/guide.md). Replaces the config's posture and its "
              "gravity_in_forearm_m_s2, if it gives one")
     parser.add_argument(
         "--config", default=None, metavar="TOML",

@@ -27,6 +27,7 @@ COLUMN_RANGES = {"rud_deg": (-35.0, 45.0), "fe_deg": (-85.0, 95.0), "d2_mm": (-5
 
 def _read_csv(path, sensor_origin_mm):
     """{subject: (rud_rad, fe_rad, d2_mm)} from a CSV in either layout."""
+    # Long: one pass over the rows that names the row and field of every refusal.
     try:
         handle = path.open(newline="")
     except OSError as error:
@@ -186,6 +187,8 @@ def _form_report(result, names, rud, fe, observed, held_out, truth, measured, id
 
 def run(arguments):
     """Fit both forms and validate; returns the JSON document (a dict)."""
+    # Long: the fit's steps in order (data, both forms, held-out check, truth check,
+    # document); each step's results feed the document built at the end.
     truth = None
     if arguments.csv is not None:
         if arguments.truth != "synthetic":

@@ -12,7 +12,7 @@ One design writes timeseries.csv (one row per sample; --format parquet:
 timeseries.parquet), summary.json (metrics, segments, versions, every parameter),
 motion.mot (the wrist's and the exo's angles for OpenSim) and strap_loads.png into --out
 and prints the metrics. A real recording's gaps, time window and neutral posture are
-flags too (--on-gap, --max-gap-s, --start-s/--end-s, --neutral-from; README, "Trajectory
+flags too (--on-gap, --max-gap-s, --start-s/--end-s, --neutral-from; docs/file-formats.md, "Trajectory
 files"). Several designs
 (--design all or a comma list) or d2 models write comparison.csv, comparison.png,
 report.html and each case's files in --out/<design>/, and print one ranked table.
@@ -20,7 +20,7 @@ report.html and each case's files in --out/<design>/, and print one ranked table
 A study file (--study FILE) runs designs x human and d2 models x trajectories x a
 synthetic cohort x swept parameters, plus design optimisations, on Dask (a local
 cluster of --workers processes, or --scheduler ADDRESS) and writes cases.parquet,
-cases.csv, optimisation.csv and report.html; an interrupted one resumes (README, "Cohorts,
+cases.csv, optimisation.csv and report.html; an interrupted one resumes (docs/studies.md, "Cohorts,
 sweeps and design optimisation").
 
 Example:
@@ -56,7 +56,7 @@ def build_argument_parser():
                             "x a synthetic cohort x swept parameters, plus design "
                             "optimisations, on Dask; writes cases.parquet/csv, "
                             "optimisation.csv and report.html into --out (default "
-                            "results/NAME) and resumes an interrupted run (see README)")
+                            "results/NAME) and resumes an interrupted run (see docs/studies.md)")
     group.add_argument("--workers", type=int, default=None, metavar="N",
                        help="worker processes of the local Dask cluster (default: the "
                             "machine's cores)")

@@ -217,6 +217,8 @@ def simulate(case: StudyCase, *, check_stability=True, report=None) -> PlantTraj
     device settling. ``check_stability=False`` lets a requested step above the limit
     through (only to show that divergence is then caught and reported).
     """
+    # Long: the Simulator's set-up, its stepping with progress and divergence checks,
+    # and the logged states' checks, which share the diagram and its contexts.
     settings, motion, system = case.settings, case.motion, case.system
     friction = {name: value for name, value in
                 case.design.coulomb_friction(case.parameters).items() if value > 0}

@@ -39,7 +39,7 @@ PAPER_READING_NOTES = {
     "published-extension-positive":
         "d2 model: Yu & Xu's eq. (fit_d) read with FE extension-positive; as printed "
         "(flexion-positive, Table I) it has a pole inside the protocol range and rises "
-        "with flexion, against the paper's own text (see README)",
+        "with flexion, against the paper's own text (see docs/physics.md)",
 }
 
 

@@ -100,7 +100,7 @@ class ComfortSettings:
 
     Each load (pressure: normal force over the contact area; shear: axial and lateral
     force over it) is flagged discomfort-possible from its discomfort threshold and
-    pain-possible from its pain threshold. Defaults and their sources (README,
+    pain-possible from its pain threshold. Defaults and their sources (docs/reference.md,
     "Output columns"): no wrist-specific threshold was found.
     """
 

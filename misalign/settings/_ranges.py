@@ -4,7 +4,7 @@ A dataclass field declared with ``bounded(default, low, high, unit=..., why=...)
 its range in its metadata. ``range_violation`` finds the first value of a settings
 object (nested tables included) that is not finite or lies outside its range, as one
 line naming the field, the range, the unit and why; ``input_ranges_markdown`` renders
-README's table of input ranges from the same metadata, so the documentation cannot drift
+docs/reference.md's table of input ranges from the same metadata, so the documentation cannot drift
 from the checks (a test compares them).
 
 The ranges are wide on purpose: they refuse unit mistakes and absurd geometry (a strap
@@ -115,7 +115,7 @@ def _rows(cls, prefix, seen_types):
 
 
 def input_ranges_markdown(settings_cls, designs) -> str:
-    """README's input-range table: every bounded field of the settings (nested tables
+    """The input-range table of docs/reference.md: every bounded field of the settings (nested tables
     as ``table.field``) and of every design's parameters (``design.<name>.field``)."""
     rows = _rows(settings_cls, "", {})
     # Designs share fields (every fixed-axis derivative has its masses): one row per

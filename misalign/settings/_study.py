@@ -287,7 +287,7 @@ def validate(settings: StudySettings, where="settings"):
                                     and math.isfinite(g) for g in gravity):
         raise SettingsError(f"{where}: field gravity_in_forearm_m_s2 must be 3 finite "
                             f"numbers, got {list(gravity)!r}")
-    # Every bounded number (the fields declared with misalign.settings._ranges.bounded, README's
+    # Every bounded number (the fields declared with misalign.settings._ranges.bounded, docs/reference.md's
     # input-range table): finite and within its physical range.
     violation = range_violation(settings)
     if violation:

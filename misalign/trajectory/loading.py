@@ -61,6 +61,8 @@ def load_trajectory(path, *, columns=None, sample_rate_hz=DEFAULT_SAMPLE_RATE_HZ
     (then it passes through bit for bit); zero-phase Butterworth low-pass at
     ``lowpass_hz``. Raises TrajectoryError.
     """
+    # Long: reading, then each conditioning step in its documented order, each
+    # recording a note; the order is the contract (docs/formats.md).
     path = Path(path)
     name = path.name
     report = report or (lambda message: None)

@@ -26,7 +26,7 @@ def design_by_name(name) -> Design:
 
 
 def register(design: Design) -> Design:
-    """Add a design to the registry (see README, "Adding a design")."""
+    """Add a design to the registry (see docs/designs.md, "Adding a design")."""
     DESIGNS[design.name] = design
     return design
 

@@ -15,7 +15,7 @@ A design subclasses ``Design`` and declares:
   depend on the study, e.g. a centre optimised over its trajectory).
 
 The engine reads everything else (joint types and axes, frame poses, masses) from the
-plant, so a new design costs an SDF and tens of lines here; README has a worked example
+plant, so a new design costs an SDF and tens of lines here; docs/designs.md has a worked example
 that the tests run.
 """
 
