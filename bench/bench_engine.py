@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from misalign.levels import _oracle as oracle
-from misalign.levels._evaluate import prepare_case
+from misalign.levels._pipeline import prepare_case
 from misalign.plant.designs import DESIGNS
 from misalign.levels._kinematic import evaluate_kinematic
 from misalign.levels._quasistatic import solve_quasi_static

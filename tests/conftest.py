@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from misalign.levels._evaluate import prepare_case
+from misalign.levels._pipeline import prepare_case
 from misalign.plant.designs import design_by_name
 from misalign.trajectory.motion import wrist_motion
 from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory

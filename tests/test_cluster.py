@@ -95,9 +95,7 @@ def test_a_closed_worker_runs_its_exit_handlers_but_skips_the_teardown(tmp_path)
 
 
 def _rows(context, cases):
-    # Per-process caches cleared: each context computes its subjects' motions itself.
-    case_run._MOTIONS.clear()
-    case_run._TUNED.clear()
+    # Each context owns its caches: it computes its subjects' motions itself.
     return case_run.evaluate_batch(context, cases)
 
 

@@ -9,7 +9,7 @@ import pytest
 from misalign.d2 import ConstantD2, d2_model_by_name
 from misalign.plant.designs import DESIGNS
 from misalign.levels._kinematic import evaluate_kinematic
-from misalign.levels._evaluate import tuning_objective
+from misalign.levels._pipeline import tuning_objective
 from misalign.levels._metrics import study_metrics
 from misalign.levels._quasistatic import solve_quasi_static
 from misalign.levels._readout import read_loads

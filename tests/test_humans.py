@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from misalign.levels import _oracle as oracle
-from misalign.levels._evaluate import prepare_case
+from misalign.levels._pipeline import prepare_case
 from misalign.d2 import ConstantD2, TwoRowD2
 from misalign.plant.designs import DESIGNS, design_by_name
 from misalign.plant.humans import HUMANS

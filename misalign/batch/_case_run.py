@@ -12,8 +12,8 @@ subject's offset. ``active_d2``'s estimator is the base model (unless its
 ``fixed_axis_tuned`` searches its centre once per subject (at the study's base
 settings, the swept values left out: a designer fits the centre to the user once) and
 reuses it across the swept values. Plants are cached per process
-(``misalign.plant._system.system_for``), and so are the base d2 models, the subjects' motions
-and the tuned centres: a worker builds one plant per design and writes each case's
+(``misalign.plant._system.system_for``), and so are the base d2 models; the subjects' motions
+and the tuned centres are cached in the study context's ``CaseCaches``: a worker builds one plant per design and writes each case's
 parameters into a fresh context. All of it is deterministic, so a row does not depend
 on the worker or the batch it ran in.
 
@@ -38,6 +38,22 @@ LEADING_COLUMNS = ("case_id", "stage", "design", "human_model", "d2_model", "tra
                    "rud_drift_deg")
 
 
+class CaseCaches:
+    """What the cases of one study share within one process: each subject's motion and
+    fixed_axis_tuned's centre per subject. Owned by the study's context, keyed by what
+    determines each entry; a pickled context arrives with empty caches, so every worker
+    process fills its own and nothing outlives the study."""
+
+    MAX_MOTIONS = 64
+
+    def __init__(self) -> None:
+        self.motions: dict = {}
+        self.tuned_centres_mm: dict = {}
+
+    def __reduce__(self):
+        return (CaseCaches, ())
+
+
 @dataclass(frozen=True)
 class StudyContext:
     """What every case of a study shares; scattered once to the workers."""
@@ -54,6 +70,8 @@ class StudyContext:
     # a rational model's domain is ~70 ms, once per worker process otherwise, at the
     # start of every worker's first case (the same numbers: one computation, pickled).
     d2_models: dict = dataclasses.field(default_factory=dict)
+    caches: CaseCaches = dataclasses.field(default_factory=CaseCaches, compare=False,
+                                           repr=False)
 
 
 class OffsetD2:
@@ -106,28 +124,25 @@ def subject_trajectory(context: StudyContext, case: CaseSpec):
                       sample_rate_hz=spec.sample_rate_hz)
 
 
-_MOTIONS: dict = {}
-_TUNED: dict = {}
-
-
 def subject_motion(context: StudyContext, case: CaseSpec):
     """(motion, base d2 model) of a case's subject, cached per process."""
-    key = (context.key, case.trajectory, case.subject.index, case.d2_model)
+    key = (case.trajectory, case.subject.index, case.d2_model)
     base = context.d2_models.get(case.d2_model) or base_d2_model(case.d2_model)
-    if key not in _MOTIONS:
+    motions = context.caches.motions
+    if key not in motions:
         from misalign.trajectory.motion import wrist_motion
         from misalign.levels._segments import with_segment_rates
         trajectory = subject_trajectory(context, case)
-        if len(_MOTIONS) > 64:
-            _MOTIONS.clear()
+        if len(motions) > CaseCaches.MAX_MOTIONS:
+            motions.clear()
         # A recording's own d2 (measured on one person) is used as it is.
         motion = wrist_motion(
             trajectory.time_s, trajectory.rud_rad, trajectory.fe_rad,
             d2_model=OffsetD2(base, case.subject.d2_offset_mm), d2_mm=trajectory.d2_mm,
             outside_domain=context.settings.outside_domain)
         # A recording split at its gaps: rates within each segment (misalign.levels._segments).
-        _MOTIONS[key] = (with_segment_rates(motion, trajectory.segments), trajectory)
-    motion, trajectory = _MOTIONS[key]
+        motions[key] = (with_segment_rates(motion, trajectory.segments), trajectory)
+    motion, trajectory = motions[key]
     return motion, base, trajectory
 
 
@@ -141,27 +156,24 @@ def case_settings(context: StudyContext, case: CaseSpec, *, swept=True):
 
 def tuned_centre(context, case, design, motion, base, aligned_mm):
     """fixed_axis_tuned's centre for this subject (searched once per process)."""
-    key = (context.key, case.human, case.d2_model, case.trajectory, case.subject.index)
-    if key not in _TUNED:
-        from misalign.levels._evaluate import tuning_objective
+    key = (case.human, case.d2_model, case.trajectory, case.subject.index)
+    tuned = context.caches.tuned_centres_mm
+    if key not in tuned:
+        from misalign.levels._pipeline import tuning_objective
         settings = case_settings(context, case, swept=False)
         preparation = design.prepare(settings.parameters_of(design), centre_mm=aligned_mm,
                                      motion=motion, d2_model=base,
                                      objective=tuning_objective(settings, motion,
                                                                 context.level))
-        _TUNED[key] = preparation.centre_mm
-    return _TUNED[key]
+        tuned[key] = preparation.centre_mm
+    return tuned[key]
 
 
 def run_case_spec(context: StudyContext, case: CaseSpec):
     """(exo centre mm, level, metrics) of one case; raises on numerical trouble."""
     from misalign.levels._case import case_with
-    from misalign.levels._evaluate import prepare_case
+    from misalign.levels._pipeline import evaluate_case, prepare_case
     from misalign.plant.designs import Preparation, design_by_name
-    from misalign.levels._evaluate import case_level, evaluate
-    from misalign.levels._metrics import study_metrics
-    from misalign.levels._readout import read_loads
-    from misalign.runs._runner import _refuse_non_finite
     settings = case_settings(context, case)
     design = design_by_name(case.design)
     motion, base, trajectory = subject_motion(context, case)
@@ -173,16 +185,9 @@ def run_case_spec(context: StudyContext, case: CaseSpec):
                              Preparation(settings.parameters_of(design), centre_mm))
     else:
         prepared = prepare_case(design, settings, motion, d2_model=base, centre_mm=centre_mm)
-    level = case_level(prepared, context.level, fallback=True)
-    if len(trajectory.segments) > 1 or trajectory.time_s[0] != 0.0:
-        # A recording split at its gaps, or a window: segment by segment, as run_case.
-        from misalign.levels._segments import evaluate_by_segment
-        _, loads = evaluate_by_segment(prepared, level, trajectory.segments)
-    else:
-        loads = read_loads(prepared, evaluate(prepared, level))
-    metrics = study_metrics(motion, loads, settings, prepared.centre_offset_mm)
-    _refuse_non_finite(design, level, motion, loads, metrics)
-    return prepared.centre_mm, level, prepared.system.mount, metrics
+    result = evaluate_case(prepared, context.level, fallback=True,
+                           segments=trajectory.segments)
+    return prepared.centre_mm, result.level, prepared.system.mount, result.metrics
 
 
 def case_row(context: StudyContext, case: CaseSpec) -> dict:

@@ -3,6 +3,9 @@
 from misalign.util._lazy import lazy_exports
 
 _EXPORTS = {
+    "CaseResult": "_pipeline",
+    "evaluate_case": "_pipeline",
+    "refuse_non_finite": "_pipeline",
     "COMFORT_LEVELS": "_metrics",
     "DIVERGED_STRETCH_M": "_dynamic",
     "DRIVE_POSITION_GAIN": "_dynamic",
@@ -42,7 +45,7 @@ _EXPORTS = {
     "neutral_centre_of": "_case",
     "passive_description": "_kinematic",
     "passive_layout": "_quasistatic",
-    "prepare_case": "_evaluate",
+    "prepare_case": "_pipeline",
     "prescribed_joints": "_dynamic",
     "prescribed_path": "_dynamic",
     "read_loads": "_readout",
@@ -56,7 +59,7 @@ _EXPORTS = {
     "state_loads_for": "_readout",
     "strap_sample": "_oracle",
     "study_metrics": "_metrics",
-    "tuning_objective": "_evaluate",
+    "tuning_objective": "_pipeline",
     "with_segment_rates": "_segments",
 }
 __all__ = sorted(_EXPORTS)

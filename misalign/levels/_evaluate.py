@@ -1,4 +1,4 @@
-"""The three evaluation levels behind one call, and what a design's optimiser evaluates.
+"""The three evaluation levels behind one call.
 
 ``evaluate(case, level)`` returns the case's PlantTrajectory at ``kinematic``
 (``misalign.levels._kinematic``), ``quasi-static`` (``misalign.levels._quasistatic``) or ``dynamic``
@@ -9,13 +9,9 @@ quasi-static level.
 
 from __future__ import annotations
 
-from misalign.levels._case import PlantTrajectory, StudyCase, case_with
-from misalign.trajectory.motion import WristMotion
-from misalign.plant.designs import Preparation
+from misalign.levels._case import PlantTrajectory, StudyCase
 from misalign.levels._kinematic import evaluate_kinematic
-from misalign.levels._metrics import study_metrics
 from misalign.levels._quasistatic import solve_quasi_static
-from misalign.levels._readout import read_loads
 
 
 def evaluate(case: StudyCase, level: str, report=None) -> PlantTrajectory:
@@ -36,30 +32,3 @@ def case_level(case: StudyCase, requested: str, *, fallback: bool) -> str:
             return "quasi-static"
         evaluate_kinematic(case)  # raises LevelError with the reason
     return requested
-
-
-def tuning_objective(settings, motion, level="quasi-static"):
-    """objective(design, parameters, centre_mm) -> metrics of a candidate on the motion,
-    at the study's level (the dynamic level tunes on its quasi-static limit)."""
-    tuning_level = "quasi-static" if level == "dynamic" else level
-
-    def objective(design, parameters, centre_mm):
-        case = case_with(design, settings, motion, Preparation(parameters, centre_mm))
-        loads = read_loads(case, evaluate(case, case_level(case, tuning_level, fallback=True)))
-        return study_metrics(motion, loads, settings, case.centre_offset_mm)
-
-    return objective
-
-
-def prepare_case(design, settings, motion: WristMotion, *, d2_model, centre_mm,
-                 objective=None) -> StudyCase:
-    """Resolve the design for this study and write everything into a plant context.
-
-    ``objective`` evaluates candidates for a design that optimises its parameters
-    (default: its metrics at the study's level, ``tuning_objective``)."""
-    parameters = settings.parameters_of(design)
-    if objective is None:
-        objective = tuning_objective(settings, motion, settings.level)
-    preparation = design.prepare(parameters, centre_mm=centre_mm, motion=motion,
-                                 d2_model=d2_model, objective=objective)
-    return case_with(design, settings, motion, preparation)

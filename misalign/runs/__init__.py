@@ -3,6 +3,7 @@
 from misalign.util._lazy import lazy_exports
 
 _EXPORTS = {
+    "Selection": "_selection",
     "AXES": "_strap_plot",
     "INPUT_ERRORS": "_runner",
     "OUTPUT_MARKER": "_report",
@@ -42,9 +43,9 @@ _EXPORTS = {
     "report_html": "_comparison",
     "run_case": "_runner",
     "run_study": "_runner",
-    "selected_d2_models": "_runner",
-    "selected_designs": "_runner",
-    "selected_humans": "_runner",
+    "selected_d2_models": "_selection",
+    "selected_designs": "_selection",
+    "selected_humans": "_selection",
     "summary_of": "_runner",
     "table_rows": "_comparison",
     "timeseries_columns": "_report",

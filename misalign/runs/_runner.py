@@ -19,19 +19,20 @@ import numpy as np
 from misalign import __version__
 from misalign.util._errors import InputError
 from misalign.levels._case import EvaluationError, PlantTrajectory, StudyCase
-from misalign.levels._evaluate import prepare_case
-from misalign.d2 import (D2_MODEL_NAMES, D2DomainError, D2ImplausibleError, D2PoleError,
+from misalign.levels._pipeline import (evaluate_case, prepare_case, refuse_non_finite,
+                                       tuning_objective)
+from misalign.d2 import (D2DomainError, D2ImplausibleError, D2PoleError,
                          d2_model_by_name, sensitivity)
-from misalign.plant.designs import DESIGNS, design_by_name
+from misalign.plant.designs import design_by_name
 from misalign.levels._case import LevelError
-from misalign.levels._evaluate import case_level, evaluate, tuning_objective
-from misalign.levels._metrics import study_metrics
 from misalign.trajectory.motion import WristMotion, wrist_motion
-from misalign.levels._readout import Loads, read_loads
-from misalign.levels._segments import evaluate_by_segment, recording_columns, with_segment_rates
+from misalign.levels._readout import Loads
+from misalign.levels._segments import recording_columns, with_segment_rates
 from misalign.plant._settings import validate_settings
 from misalign.settings._study import StudySettings
 from misalign.runs._recording import StudyError, TrajectoryAhead, load_study_trajectory
+from misalign.runs._selection import (Selection, selected_d2_models,  # noqa: F401
+                                      selected_designs, selected_humans)
 from misalign.trajectory import Trajectory
 
 # What the user must know when a study runs on the paper's printed regression.
@@ -78,38 +79,6 @@ def versions():
         except importlib.metadata.PackageNotFoundError:
             found[package] = "unknown"
     return found
-
-
-def _selected(selection: str, registry, kind):
-    """Names of ``registry`` from "all", a name, or a comma list (order kept, no
-    repeats); StudyError naming the unknown ones."""
-    names = list(registry) if selection.strip() == "all" else [
-        name.strip() for name in selection.split(",") if name.strip()]
-    unknown = [name for name in names if name not in registry]
-    if unknown or not names:
-        raise StudyError(f"unknown {kind} {', '.join(unknown) or repr(selection)} "
-                         f"(known: {', '.join(registry)}, or all)")
-    return list(dict.fromkeys(names))
-
-
-def selected_designs(selection: str):
-    """Design names from "all", a name, or a comma list (order kept, no repeats)."""
-    return _selected(selection, DESIGNS, "design")
-
-
-def selected_humans(selection: str):
-    """Human model names from "all", a name, or a comma list (order kept, no repeats)."""
-    from misalign.plant.humans import HUMANS
-    return _selected(selection, HUMANS, "human model")
-
-
-def selected_d2_models(selection: str):
-    if selection.strip() == "all":
-        return list(D2_MODEL_NAMES)
-    names = [name.strip() for name in selection.split(",") if name.strip()]
-    if not names:
-        raise StudyError(f"no d2 model in {selection!r}")
-    return list(dict.fromkeys(names))
 
 
 def prepare_motion(settings: StudySettings, trajectory: Trajectory, d2_model_name=None,
@@ -167,57 +136,29 @@ def run_case(settings: StudySettings, design, trajectory: Trajectory, *, d2_mode
     try:
         case = prepare_case(design, settings, motion, d2_model=d2_model, centre_mm=centre_mm,
                             objective=tuning_objective(settings, motion, settings.level))
-        level = case_level(case, settings.level, fallback=fallback)
-        # Segment by segment when split, or when time does not start at 0 (a window: the
-        # dynamic level simulates from t = 0 on the motion's own time base).
-        if len(trajectory.segments) > 1 or trajectory.time_s[0] != 0.0:
-            plant_trajectory, loads = evaluate_by_segment(case, level, trajectory.segments,
-                                                          report=report)
-        else:
-            plant_trajectory = evaluate(case, level, report=report)
-            loads = None
+        result = evaluate_case(case, settings.level, fallback=fallback,
+                               segments=trajectory.segments, report=report)
     except LevelError as error:
         raise StudyError(str(error)) from None
     if report is not None:
         for note in case.preparation.notes:
             report(note)
-    if loads is None:
-        loads = read_loads(case, plant_trajectory)
-    metrics = study_metrics(motion, loads, settings, case.centre_offset_mm)
-    _refuse_non_finite(design, level, motion, loads, metrics)
     d2_facts = {}
     if motion.d2_evaluation is not None:
         d2_facts = {"domain": motion.d2_evaluation.summary(),
                     "sensitivity": sensitivity(d2_model, motion.rud_rad, motion.fe_rad).summary()}
     return StudyRun(settings=settings, design=design, trajectory=trajectory, motion=motion,
-                    case=case, plant_trajectory=plant_trajectory, loads=loads,
-                    metrics=metrics, d2_model_name=d2_name, level=level, d2_facts=d2_facts)
-
-
-def _refuse_non_finite(design, level, motion, loads, metrics):
-    """Every number that leaves a study is finite: an output that would not be is a
-    refused run (naming the quantity and the first time), never a written one."""
-    arrays = {"hand strap force": loads.hand.force_n, "hand strap displacement":
-              loads.hand.displacement_m, "forearm load": loads.forearm.force_n,
-              "forearm moment": loads.forearm.torque_nm, "d2": motion.d2_mm}
-    arrays.update({f"{joint.name} effort": joint.effort for joint in loads.joints})
-    for name, values in arrays.items():
-        finite = np.isfinite(np.asarray(values, dtype=float))
-        if not finite.all():
-            row = int(np.argmin(finite.reshape(len(finite), -1).all(axis=1)))
-            raise EvaluationError(f"{design.name} at the {level} level: {name} is not finite "
-                                  f"at t = {motion.time_s[row]:.3f} s (sample {row}); check "
-                                  "the settings for values out of physical range")
-    for key, value in metrics.items():
-        if isinstance(value, float) and not np.isfinite(value):
-            raise EvaluationError(f"{design.name} at the {level} level: metric {key} is not "
-                                  "finite; check the settings for values out of physical range")
+                    case=case, plant_trajectory=result.plant_trajectory, loads=result.loads,
+                    metrics=result.metrics, d2_model_name=d2_name, level=result.level,
+                    d2_facts=d2_facts)
 
 
 def run_study(settings: StudySettings, report=None, *, fallback=False,
+              trajectory: Trajectory | None = None,
               trajectory_ahead: TrajectoryAhead | None = None) -> list:
     """Every selected design x d2 model on the study's trajectory; a list of StudyRun.
 
+    ``trajectory``: the settings' recording, already loaded (the viewer's re-runs);
     ``trajectory_ahead``: the same settings' recording already loading on a thread
     (misalign.runs._recording), taken where this would load it.
 
@@ -226,11 +167,11 @@ def run_study(settings: StudySettings, report=None, *, fallback=False,
     single design on its own is refused, since the user asked for a level it cannot
     have."""
     settings = validate_settings(settings)
-    designs = [design_by_name(name) for name in selected_designs(settings.design)]
-    d2_names = selected_d2_models(settings.d2_model)
-    humans = selected_humans(settings.human)
-    comparison = (fallback or len(designs) > 1 or len(d2_names) > 1 or len(humans) > 1
-                  or settings.d2_model.strip() == "all")
+    selection = Selection.of(settings)
+    designs = [design_by_name(name) for name in selection.designs]
+    d2_names = list(selection.d2_models)
+    humans = selection.humans
+    comparison = fallback or selection.is_comparison
     # Everything that can be refused is checked before any note or any case runs.
     for name in d2_names:
         try:
@@ -246,16 +187,16 @@ def run_study(settings: StudySettings, report=None, *, fallback=False,
         raise StudyError(f"level kinematic needs every degree of freedom prescribed; "
                          f"{passive[0].name} has {passive_description(system)} "
                          "(use --level quasi-static or dynamic)")
-    if trajectory_ahead is not None:
+    if trajectory is None and trajectory_ahead is not None:
         # numba's one-time set-up meanwhile, on this core (the read releases the GIL).
         from misalign.plant.tree._kernels import load_compiled_kernels
         load_compiled_kernels()
         trajectory = trajectory_ahead.take(report)
-    else:
+    elif trajectory is None:
         trajectory = load_study_trajectory(settings, report=report)
     if trajectory.d2_mm is None:
         d2_names = usable_d2_models(settings, trajectory, d2_names,
-                                    skip_unusable=settings.d2_model.strip() == "all",
+                                    skip_unusable=selection.all_d2_models,
                                     report=report)
     if report is not None and trajectory.d2_mm is None:
         for name in d2_names:
@@ -393,3 +334,7 @@ def format_metrics(run: StudyRun) -> str:
 # Every error a command reports as one line with exit status 2 (bad input or numerical
 # trouble); anything else is a bug and keeps its traceback.
 INPUT_ERRORS = (InputError, EvaluationError)
+
+
+# The check moved to the one case pipeline; this name is what older callers import.
+_refuse_non_finite = refuse_non_finite

@@ -29,14 +29,5 @@ def _trajectory_key(settings):
 def compute_runs(settings, trajectory=None, report=None):
     """Every selected design x d2 model of settings, each at the study's level or, when
     it has passive degrees of freedom and the level is kinematic, quasi-static."""
-    from misalign.runs import _runner as runner
-    from misalign.plant.designs import design_by_name
-    from misalign.plant import validate_settings
-    settings = validate_settings(settings)
-    designs = [design_by_name(name) for name in runner.selected_designs(settings.design)]
-    d2_names = runner.selected_d2_models(settings.d2_model)
-    if trajectory is None:
-        trajectory = runner.load_study_trajectory(settings, report=report)
-    return [runner.run_case(dataclasses.replace(settings, d2_model=d2_name), design,
-                            trajectory, d2_model_name=d2_name, fallback=True, report=report)
-            for d2_name in d2_names for design in designs]
+    from misalign.runs._runner import run_study
+    return run_study(settings, report=report, fallback=True, trajectory=trajectory)
