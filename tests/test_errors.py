@@ -73,3 +73,12 @@ def test_every_library_error_class_is_an_input_error():
         assert issubclass(cls, InputError), cls
     assert not issubclass(InputError, (RuntimeError, KeyError))
     assert _runner.INPUT_ERRORS == (InputError, _runner.EvaluationError)
+
+
+def test_one_line_is_the_first_line_or_the_type():
+    """Written once (misalign.util._errors.one_line) for every one-line report; an
+    empty or blank message gives the error's type, never an IndexError."""
+    from misalign.util._errors import one_line
+    assert one_line(ValueError("first\nsecond")) == "first"
+    assert one_line(KeyError()) == "KeyError"
+    assert one_line(RuntimeError("\n")) == "RuntimeError"

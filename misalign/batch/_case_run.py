@@ -32,6 +32,7 @@ import numpy as np
 
 from misalign.batch._cases import PROTOCOL, CaseSpec
 from misalign.batch._study_file import TrajectorySpec, apply_values
+from misalign.util._errors import one_line
 
 LEADING_COLUMNS = ("case_id", "stage", "design", "human_model", "d2_model", "trajectory",
                    "subject", "study_seed", "subject_seed", "a4_mm", "d2_offset_mm",
@@ -207,7 +208,7 @@ def case_row(context: StudyContext, case: CaseSpec) -> dict:
         with np.errstate(all="ignore"):
             centre_mm, level, mount, metrics = run_case_spec(context, case)
     except (EvaluationError, LevelError, ValueError, ArithmeticError) as error:
-        text = str(error).splitlines()[0] if str(error) else type(error).__name__
+        text = one_line(error)
         row.update({"level": None, "mount": None, "exo_centre_mm": None, "error": text})
     else:
         row.update({"level": level, "mount": mount, "exo_centre_mm": float(centre_mm),

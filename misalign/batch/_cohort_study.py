@@ -31,6 +31,7 @@ from misalign.batch._distributed import Cluster, Progress
 from misalign.util._files import atomic_write_text
 from misalign.runs._runner import StudyError, versions
 from misalign.batch._study_file import StudyFile
+from misalign.util._errors import one_line
 
 
 @dataclass
@@ -88,7 +89,7 @@ def check_cases_can_run(study: StudyFile, context: StudyContext, subjects):
             except ValueError as error:
                 where = "the protocol trial" if trajectory == PROTOCOL else trajectory
                 raise StudyError(f"{study.path}: d2 model {d2_name} is unusable on {where}: "
-                                 f"{str(error).splitlines()[0]}") from None
+                                 f"{one_line(error)}") from None
 
 
 def study_context(study: StudyFile, recordings) -> StudyContext:

@@ -25,6 +25,7 @@ import math
 import sys
 import threading
 import time
+from misalign.util._errors import one_line
 
 # Each worker runs one case at a time on one core: the compiled kernels' own thread pool
 # (numba) is held to one thread so that N workers use N cores, not N x cores.
@@ -122,7 +123,7 @@ class Cluster:
         except (OSError, TimeoutError) as error:
             self.close()
             where = f"scheduler {self.scheduler}" if self.scheduler else "a local cluster"
-            text = str(error).splitlines()[0] if str(error) else type(error).__name__
+            text = one_line(error)
             raise ClusterError(f"cannot reach {where}: {text}") from None
         return self
 

@@ -60,6 +60,7 @@ from misalign.batch._study_specs import (NOT_SWEPT, OPTIMISE_KINDS,  # noqa: F40
                                          _sweep, _table, apply_values, default_bounds,
                                          parameter_paths)
 from misalign.settings._study import SettingsError, StudySettings, _build
+from misalign.util._errors import one_line
 
 
 @dataclass(frozen=True)
@@ -218,7 +219,7 @@ def _d2_model(name, where, directory):
     try:
         d2_model_by_name(str(candidate))
     except ValueError as error:
-        raise SettingsError(f"{where}: field d2_models: {str(error).splitlines()[0]}") from None
+        raise SettingsError(f"{where}: field d2_models: {one_line(error)}") from None
     return str(candidate)
 
 
@@ -234,7 +235,7 @@ def load_study_file(path) -> StudyFile:
     try:
         table = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise SettingsError(f"{path}: not valid TOML ({str(error).splitlines()[0]})") from None
+        raise SettingsError(f"{path}: not valid TOML ({one_line(error)})") from None
     return parse_study(table, path, hashlib.sha256(data).hexdigest())
 
 

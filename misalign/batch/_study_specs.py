@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from misalign.settings._ranges import bounded, range_violation
 from misalign.settings._study import SettingsError, StudySettings, _build, validate
+from misalign.util._errors import one_line
 
 
 @dataclass(frozen=True)
@@ -178,7 +179,7 @@ def _sweep(table, where, base, designs):
             try:
                 validate(apply_values(base, [(path, number)]), where=f"{where} [sweep]")
             except (SettingsError, ValueError) as error:
-                raise SettingsError(str(error).splitlines()[0]) from None
+                raise SettingsError(one_line(error)) from None
             numbers.append(number)
         if len(set(numbers)) != len(numbers):
             raise SettingsError(f"{where} [sweep]: field {path} repeats a value: {values!r}")
@@ -228,7 +229,7 @@ def _optimise(entries, where, base, designs):
                 validate(apply_values(base, [(p, value) for p in parameter_paths(spec)]),
                          where=here)
             except (SettingsError, ValueError) as error:
-                raise SettingsError(str(error).splitlines()[0]) from None
+                raise SettingsError(one_line(error)) from None
         specs.append(spec)
     return tuple(specs)
 

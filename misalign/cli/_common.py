@@ -17,6 +17,7 @@ import sys
 import numpy as np
 
 from misalign.plant._settings import load_settings, validate_settings
+from misalign.util._errors import one_line
 
 from misalign.settings._study import (LEVELS, MODES, MOUNTS, POSTURES, SettingsError,
                                StudySettings)
@@ -38,11 +39,6 @@ class OneLineErrorParser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def one_line(error) -> str:
-    text = str(error)
-    return text.splitlines()[0] if text else type(error).__name__
 
 
 def reporter(prog, kind="note"):

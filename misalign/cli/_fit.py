@@ -38,7 +38,7 @@ from pathlib import Path
 
 
 from misalign.cli._common import OneLineErrorParser
-from misalign.util._errors import InputError
+from misalign.util._errors import InputError, one_line
 from misalign.trajectory import cohort as cohort_module
 from misalign.util._files import atomic_write_text
 from misalign.cli._fit_run import (COLUMN_RANGES, MIN_SAMPLES, MIN_SPAN_DEG,  # noqa: F401
@@ -132,7 +132,7 @@ def _main(arguments):
         arguments.out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(arguments.out, text)
     except InputError as error:
-        sys.stderr.write(f"{PROGRAM}: error: {str(error).splitlines()[0]}\n")
+        sys.stderr.write(f"{PROGRAM}: error: {one_line(error)}\n")
         return 2
     except OSError as error:
         sys.stderr.write(f"{PROGRAM}: error: {arguments.out}: {error.strerror or error}\n")

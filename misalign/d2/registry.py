@@ -12,7 +12,7 @@ from pathlib import Path
 from misalign.d2.domain import D2Domain
 from misalign.d2.models import PUBLISHED_NEUTRAL_D2_MM, ConstantD2, PolynomialD2, RationalD2
 from misalign.d2.two_row import TwoRowD2
-from misalign.util._errors import InputError
+from misalign.util._errors import InputError, one_line
 
 __all__ = ["D2_MODEL_NAMES", "default_d2_model", "d2_model_from_dict", "d2_model_by_name"]
 
@@ -95,5 +95,5 @@ def d2_model_by_name(name_or_path):
         raise InputError(f"d2 model file {str(path)!r} is not a d2 model: nested too "
                          "deeply") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, ValueError) as error:
-        message = str(error).splitlines()[0] if str(error) else type(error).__name__
+        message = one_line(error)
         raise InputError(f"d2 model file {str(path)!r} is not a d2 model: {message}") from None

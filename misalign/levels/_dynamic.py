@@ -35,7 +35,7 @@ from misalign.levels._case import EvaluationError, PlantTrajectory, StudyCase
 from misalign.levels._quasistatic import equilibrium_at_start
 from misalign.levels._readout import read_loads
 from misalign.plant._system import actuator_index, add_wrist_and_exo
-from misalign.util._errors import InputError
+from misalign.util._errors import InputError, one_line
 
 # Reflected inertia of a prescribed joint, per unit of its own mass-matrix diagonal:
 # with kp = 1e4 s^-2 a 1 N m strap moment on the hand (M_dd ~ 4e-3 kg m^2) then moves
@@ -276,7 +276,7 @@ def simulate(case: StudyCase, *, check_stability=True, report=None) -> PlantTraj
     except RuntimeError as error:
         raise EvaluationError(
             f"dynamic simulation diverged before t = {root.get_time():.3f} s (time step "
-            f"{time_step_s:.3g} s): {str(error).splitlines()[0]}") from None
+            f"{time_step_s:.3g} s): {one_line(error)}") from None
     states = state_log.FindLog(root).data().T
     if states.shape[0] != motion.samples:
         raise EvaluationError(f"dynamic simulation logged {states.shape[0]} states for "

@@ -30,7 +30,6 @@ _EXPORTS = {
     "format_metrics": "_runner",
     "format_table": "_comparison",
     "load_study_trajectory": "_recording",
-    "one_line_of": "_runner",
     "placeholder_series": "_strap_plot",
     "plot_png": "_comparison",
     "plot_strap_loads": "_strap_plot",

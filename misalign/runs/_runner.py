@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from misalign import __version__
-from misalign.util._errors import InputError
+from misalign.util._errors import InputError, one_line
 from misalign.levels._case import EvaluationError, PlantTrajectory, StudyCase
 from misalign.levels._pipeline import (evaluate_case, prepare_case, refuse_non_finite,
                                        tuning_objective)
@@ -98,7 +98,7 @@ def prepare_motion(settings: StudySettings, trajectory: Trajectory, d2_model_nam
         if getattr(error, "index", None) is not None:
             where = f" at t = {trajectory.time_s[error.index]:.3f} s"
         advice = ""
-        message = str(error).splitlines()[0]
+        message = one_line(error)
         if isinstance(error, D2PoleError):
             # The library's advice (allow_pole=True) is not a flag of the study.
             message = message.replace("; pass allow_pole=True to evaluate anyway", "")
@@ -228,7 +228,7 @@ def usable_d2_models(settings, trajectory, names, *, skip_unusable, report=None)
             if not skip_unusable:
                 raise
             if report is not None:
-                report(f"--d2-model all: left out {name}: {one_line_of(error)}")
+                report(f"--d2-model all: left out {name}: {one_line(error)}")
             continue
         usable.append(name)
     if not usable:
@@ -236,9 +236,6 @@ def usable_d2_models(settings, trajectory, names, *, skip_unusable, report=None)
     return usable
 
 
-def one_line_of(error) -> str:
-    text = str(error)
-    return text.splitlines()[0] if text else type(error).__name__
 
 
 def case_has_passive(design, settings) -> bool:

@@ -30,6 +30,7 @@ from misalign.settings._parts import (COMFORT_LOADS, POSTURE_GRAVITY_M_S2, POSTU
                                       Anthropometry, ComfortSettings, ExoSettings,
                                       PostureGravity, StrapSettings)
 from misalign.settings._recording import RecordingSettings, validate_recording
+from misalign.util._errors import one_line
 
 
 
@@ -335,7 +336,7 @@ def load_settings(path) -> StudySettings:
         raise SettingsError(f"{path}: no such settings file") from None
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         # A binary file fails in the decoder, not the parser: name the file either way.
-        raise SettingsError(f"{path}: not valid TOML ({str(error).splitlines()[0]})") from None
+        raise SettingsError(f"{path}: not valid TOML ({one_line(error)})") from None
     return validate(_build(StudySettings, table, str(path)), where=str(path))
 
 

@@ -9,3 +9,10 @@ traceback kept). It is a ``ValueError`` so that code catching bad values keeps w
 
 class InputError(ValueError):
     """Bad input; the message names the file, row or field."""
+
+
+def one_line(error: BaseException) -> str:
+    """The first line of an error's message (its type's name when it has none): what a
+    one-line report prints."""
+    text = str(error)
+    return text.splitlines()[0] if text.strip() else type(error).__name__

@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from misalign.viewer._study_scene import COLORS, PARTS, case_label
+from misalign.util._errors import one_line
 
 PLOT_POINTS = 400                    # plot decimated to this many samples
 PLAY_TICK_S = 1.0 / 30.0
@@ -154,7 +155,7 @@ class ViewerGui:
             self.last_error = None
             self.recompute(settings)
         except Exception as error:  # shown in the panel, the old scenes stay
-            self.last_error = str(error).splitlines()[0] if str(error) else repr(error)
+            self.last_error = one_line(error)
             self._status.content = self._status_text()
 
     def _plot_rows(self):
