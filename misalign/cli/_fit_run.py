@@ -13,6 +13,7 @@ import misalign
 from misalign import d2 as d2_module
 from misalign.d2.models import PolynomialD2
 from misalign.trajectory import cohort as cohort_module
+from misalign.trajectory.reading import rotation_defects
 from misalign.util._errors import InputError
 from misalign.wrist import _chain as wrist
 
@@ -100,12 +101,14 @@ def _read_csv(path, sensor_origin_mm):
             X_L5[:, :3, 3] = block[:, 1:4]
             X_L5[:, :3, :3] = block[:, 4:13].reshape(-1, 3, 3)
             rotations = X_L5[:, :3, :3]
-            error = np.abs(np.einsum("nij,nkj->nik", rotations, rotations) - np.eye(3)).max(axis=(1, 2))
-            if np.any(error > 0.05) or np.any(np.linalg.det(rotations) <= 0):
-                bad = int(np.argmax((error > 0.05) | (np.linalg.det(rotations) <= 0)))
+            # The recordings' own check (misalign.trajectory.reading), so a pose the
+            # study takes the fit takes too, and the other way round.
+            error, refused = rotation_defects(rotations)
+            if np.any(refused):
+                bad = int(np.argmax(refused))
                 raise InputError(f"{path}: subject {subject!r} sample {bad + 1}: r11..r33 is "
-                                 "not a rotation matrix (R R^T differs from I by "
-                                 f"{error[bad]:.3g}, or det R <= 0)")
+                                 f"not a rotation matrix (|R^T R - I| = {error[bad]:.3g}, "
+                                 f"det = {np.linalg.det(rotations[bad]):.3g})")
             X_L5[:, 3, 3] = 1.0
             d2_mm, rud, fe = wrist.angles_from_sensor_poses(X_L5, np.asarray(sensor_origin_mm),
                                                             a4_mm)

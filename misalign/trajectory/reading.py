@@ -35,11 +35,22 @@ from misalign.trajectory.times import (_FORMAT_DESCRIPTIONS, _HALF_DAY_S, _SECON
 from misalign.trajectory.units import _DECIMAL_CONTEXT, _radians_from_degrees_decimal
 
 __all__ = ["RecordedSeries", "read_recording", "parse_column_mapping", "CANONICAL_COLUMNS",
-           "ROTATION_ORTHONORMALITY_TOLERANCE"]
+           "ROTATION_ORTHONORMALITY_TOLERANCE", "rotation_defects"]
 
 # Largest deviation of a pose file's rotation from orthonormality (Frobenius norm of
 # R^T R - I) still taken as a rotation; tracking noise is ~1e-3, garbage is ~1.
 ROTATION_ORTHONORMALITY_TOLERANCE = 0.05
+
+
+def rotation_defects(rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(|R^T R - I| in the Frobenius norm, whether it is refused) for each of (N, 3, 3)
+    rotation matrices read from a file: refused above the tolerance or with det R <= 0
+    (a reflection), and when not finite. Every reader of poses checks with this."""
+    orthonormality_error = np.linalg.norm(
+        np.swapaxes(rotations, -1, -2) @ rotations - np.eye(3), axis=(-2, -1))
+    refused = (~(orthonormality_error <= ROTATION_ORTHONORMALITY_TOLERANCE)
+               | ~(np.linalg.det(rotations) > 0))
+    return orthonormality_error, refused
 
 _TIME_COLUMN = "time_s"
 _ANGLE_COLUMNS = ("rud_deg", "rud_rad", "fe_deg", "fe_rad")
@@ -279,10 +290,8 @@ def _angles_from_poses(name, rows, resolved, a4_mm, sensor_origin_mm):
             poses[:, row, column] = pose[f"r{row + 1}{column + 1}"]
     poses[:, 3, 3] = 1.0
     rotations = poses[:, :3, :3]
-    orthonormality_error = np.linalg.norm(
-        np.swapaxes(rotations, -1, -2) @ rotations - np.eye(3), axis=(-2, -1))
-    bad = np.flatnonzero(~(orthonormality_error <= ROTATION_ORTHONORMALITY_TOLERANCE)
-                         | (np.linalg.det(rotations) <= 0))
+    orthonormality_error, refused = rotation_defects(rotations)
+    bad = np.flatnonzero(refused)
     if bad.size:
         raise _cell_error(name, rows.line_numbers[bad[0]], "r11..r33",
                           f"not a rotation (|R^T R - I| = {orthonormality_error[bad[0]]:.3g}, "
