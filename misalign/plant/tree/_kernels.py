@@ -28,10 +28,26 @@ __all__ = ["BLOCK", "CHUNKS", "FLOATING", "PRISMATIC", "REVOLUTE", "WELD", "eval
            "rotation_vector_to_quaternion"]
 
 
-@njit(cache=True, parallel=True)
+# Below this many rows numpy fills the prescribed states in well under a millisecond; the
+# compiled pass (half numpy's time at a million rows) compiles once per number of
+# sources, for about a second each, which only long runs recover.
+COMPILED_FILL_ROWS = 100_000
+
+
 def fill_columns(out, default_row, sources, columns, scales):
     """out[i] = default_row, then out[i, columns[k]] = sources[k][i] * scales[k]: the
-    prescribed states in one parallel pass (sources: a tuple of (N,) arrays)."""
+    prescribed states (sources: a tuple of (N,) arrays). The same products either way,
+    so the result does not depend on which path filled it."""
+    if out.shape[0] >= COMPILED_FILL_ROWS:
+        _fill_columns_compiled(out, default_row, sources, columns, scales)
+        return
+    out[:] = default_row
+    for source, column, scale in zip(sources, columns, scales):
+        np.multiply(source, scale, out=out[:, column])
+
+
+@njit(cache=True, parallel=True)
+def _fill_columns_compiled(out, default_row, sources, columns, scales):
     for i in prange(out.shape[0]):
         for j in range(out.shape[1]):
             out[i, j] = default_row[j]

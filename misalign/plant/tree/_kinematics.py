@@ -21,19 +21,30 @@ f_B = -(kxyz [x y z] + dxyz [x y z]_dot) on C at Bo, the midpoint of Ao and Co.
 numba's cache (``cache=True``) is keyed on each function's own source file: a change
 here (or to a constant here) is not seen by the compiled callers in
 ``misalign.plant.tree._statics``. After editing this module, delete the
-``misalign/__pycache__/tree_*.nb*`` files (or touch the callers' modules).
+``misalign/plant/tree/__pycache__/*.nb*`` files (or touch the callers' modules).
+
+numba types a bare constant argument as a literal and compiles a separate version of
+the callee for each literal value, a few seconds each at a first run. Calls that need
+no such version pass ``np.int64(...)`` and ``np.bool_(...)`` instead, so they share
+one; the balance's one-slot calls in ``misalign.plant.tree._statics`` keep their
+literals on purpose: with the velocity branches pruned and the slot loop folded, the
+balance runs about 1.5x faster.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from misalign.plant.tree._math import (_add, _axis_angle, _cross, _dot, _load, _mul, _position,
                                 _quaternion_pose, _rotate, _rotate_back, _scale, _sub, fast)
 
 WELD, REVOLUTE, PRISMATIC, FLOATING = 0, 1, 2, 3
+# At most this many threads share a pass over the states.
 CHUNKS = 8
+# Fewer samples than this per thread: one thread (a thread's start-up would dominate).
+THREAD_SAMPLES = 20_000
 
 BLOCK = 64
 
@@ -60,7 +71,7 @@ def _put_vec(V, b, s, o, u):
     V[b, s, o], V[b, s, o + 1], V[b, s, o + 2] = u[0], u[1], u[2]
 
 
-@njit(cache=True)
+@fast
 def _workspace(bodies, frames, slots, bushings):
     """Poses (12: R row by row, p) and spatial velocities (6: w, v of the origin), in W,
     of every body and frame for ``slots`` samples processed together; per-body subtree
@@ -71,7 +82,7 @@ def _workspace(bodies, frames, slots, bushings):
             np.zeros((max(bushings, 1), slots, 9)))
 
 
-@njit(cache=True)
+@fast
 def _block_kinematics(q, v, start, count, with_velocity, tree, frames, work, skip_fixed,
                       all_frames):
     """Kinematics of ``count`` consecutive states from ``start`` into the workspace.
@@ -225,7 +236,7 @@ def _bushing(k, s, bushings, work, with_velocity):
     return p, _rotate(H, f_B), t
 
 
-@njit(cache=True)
+@fast
 def _block_generalized(v, start, count, with_velocity, tree, frames, bushings, inertia,
                        gravity, joint_damping, work, out, out_start, wanted):
     """Generalized forces of gravity, every bushing and joint damping for the states the
@@ -329,20 +340,16 @@ def _block_generalized(v, start, count, with_velocity, tree, frames, bushings, i
                 out[row, k] += _dot(u, _sub(M, _cross(p_WM, F)))
 
 
-@njit(cache=True)
-def _chunk_size(n):
-    return (n + CHUNKS - 1) // CHUNKS
-
-
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _evaluate_range(first, stop, q, v, with_velocity, tree, frames, bushings, inertia,
                     gravity, joint_damping, report_bushings, root, frame, wanted, generalized,
                     displacement, force, torque, root_force, root_moment):
-    work = _workspace(tree[0].shape[0], frames[0].shape[0], BLOCK, bushings[0].shape[0])
+    work = _workspace(tree[0].shape[0], frames[0].shape[0], np.int64(BLOCK),
+                      bushings[0].shape[0])
     for start in range(first, stop, BLOCK):
         count = min(BLOCK, stop - start)
         _block_kinematics(q, v, start, count, with_velocity, tree, frames, work,
-                          start > first, False)
+                          start > first, np.bool_(False))
         _block_generalized(v, start, count, with_velocity, tree, frames, bushings, inertia,
                            gravity, joint_damping, work, generalized, start, wanted)
         for r in range(report_bushings.shape[0]):
@@ -365,7 +372,6 @@ def _evaluate_range(first, stop, q, v, with_velocity, tree, frames, bushings, in
                 root_moment[start + s, j] = M_frame[j]
 
 
-@njit(cache=True, parallel=True)
 def evaluate_states(q, v, with_velocity, tree, frames, bushings, inertia, gravity,
                     joint_damping, report_bushings, root, frame, wanted, generalized,
                     displacement, force, torque, root_force, root_moment):
@@ -378,25 +384,37 @@ def evaluate_states(q, v, with_velocity, tree, frames, bushings, inertia, gravit
     * when ``root`` >= 0: the external load (gravity and bushings) on the subtree of
       body ``root`` as a force and a moment about the origin of ``frame``, in that
       frame's axes, (N, 3) each: what a weld at the root carries in statics.
+
+    Samples are independent, so ranges of them run on threads (the compiled range
+    releases the GIL) when there are enough to pay for a thread; Python threads rather
+    than numba's parallel loop, whose compilation took seconds at a first run. Held to
+    ``NUMBA_NUM_THREADS`` like numba's own pool (one on a batch worker).
     """
+    arguments = (q, v, with_velocity, tree, frames, bushings, inertia, gravity,
+                 joint_damping, report_bushings, root, frame, wanted, generalized,
+                 displacement, force, torque, root_force, root_moment)
     n = q.shape[0]
-    size = _chunk_size(n)
-    # Each chunk is a plain compiled call: the parallel loop only hands out ranges.
-    for chunk in prange(CHUNKS):
-        _evaluate_range(chunk * size, min(n, (chunk + 1) * size), q, v, with_velocity, tree,
-                        frames, bushings, inertia, gravity, joint_damping, report_bushings,
-                        root, frame, wanted, generalized, displacement, force, torque,
-                        root_force, root_moment)
+    threads = max(1, min(numba.config.NUMBA_NUM_THREADS, CHUNKS, n // THREAD_SAMPLES))
+    if threads == 1:
+        _evaluate_range(0, n, *arguments)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+    size = -(-n // threads)
+    with ThreadPoolExecutor(threads) as pool:
+        for done in [pool.submit(_evaluate_range, k * size, min(n, (k + 1) * size), *arguments)
+                     for k in range(threads)]:
+            done.result()
 
 
 @njit(cache=True)
 def frame_poses(q, tree, frames, R_out, p_out):
     """Pose in W of every listed frame at every state: (N, nf, 3, 3) and (N, nf, 3)."""
     nf = frames[0].shape[0]
-    work = _workspace(tree[0].shape[0], nf, 1, 0)
+    work = _workspace(tree[0].shape[0], nf, np.int64(1), np.int64(0))
     v = np.zeros((q.shape[0], 1))
     for i in range(q.shape[0]):
-        _block_kinematics(q, v, i, 1, False, tree, frames, work, i > 0, True)
+        _block_kinematics(q, v, i, np.int64(1), np.bool_(False), tree, frames, work, i > 0,
+                          np.bool_(True))
         for f in range(nf):
             for a in range(3):
                 for b in range(3):

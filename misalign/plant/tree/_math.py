@@ -1,9 +1,12 @@
 """Inlined pose and vector arithmetic of the compiled tree kernels (numba).
 
 Poses are 12-tuples (R row by row, then p) and vectors 3-tuples of scalars. The
-helpers are ``fast`` (``njit(cache=True, inline="always")``), inlined into the kernels
-of ``misalign.plant.tree._kinematics``; ``rotation_vector_to_quaternion`` (a plain compiled
-function) serves the balance of ``misalign.plant.tree._statics``.
+helpers are ``fast`` (compiled, callable from compiled code only), called by the
+kernels of ``misalign.plant.tree._kinematics``; ``rotation_vector_to_quaternion`` serves
+the balance of ``misalign.plant.tree._statics``. LLVM inlines the helpers into their
+callers, so the machine code is as fast as with numba's own inlining
+(``inline="always"``), which copied every helper's IR into every call site and made a
+first run's compilation of the kernels about twice as long.
 
 Speed: poses travel as 12-tuples of scalars (R row by row, then p) and vectors as
 3-tuples, which LLVM keeps in registers; arrays are read and written element by element.
@@ -11,9 +14,9 @@ Speed: poses travel as 12-tuples of scalars (R row by row, then p) and vectors a
 straightforward version to ~1e5 samples/s.)
 
 numba's cache (``cache=True``) is keyed on each function's own source file: a change
-here is not seen by the compiled callers in the other ``tree_*`` modules, whose cached
-machine code inlines these functions. After editing this module, delete the
-``misalign/__pycache__/tree_*.nb*`` files (or touch the callers' modules).
+here is not seen by the compiled callers in the other modules of this package, whose
+cached machine code inlines these functions. After editing this module, delete the
+``misalign/plant/tree/__pycache__/*.nb*`` files (or touch the callers' modules).
 """
 
 from __future__ import annotations
@@ -21,7 +24,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-fast = njit(cache=True, inline="always")
+# Called only from compiled code: no Python or C entry points to build, a fifth less
+# compilation at a first run.
+fast = njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 
 @fast

@@ -10,13 +10,13 @@ from numba import njit
 
 from misalign.plant.tree._kinematics import (FLOATING, REVOLUTE, _block_generalized,
                                       _block_kinematics, _workspace)
-from misalign.plant.tree._math import rotation_vector_to_quaternion
+from misalign.plant.tree._math import fast, rotation_vector_to_quaternion
 
 # --------------------------------------------------------------------------------------
 # Quasi-static balance over the passive degrees of freedom.
 
 
-@njit(cache=True)
+@fast
 def _passive_to_positions(x, passive_kind, passive_q, q, quaternion):
     """Write the solver's unknowns into a position row: 1-dof joints directly, a floating
     joint as a rotation vector (3) and a translation (3) from x."""
@@ -35,7 +35,7 @@ def _passive_to_positions(x, passive_kind, passive_q, q, quaternion):
             k += 1
 
 
-@njit(cache=True)
+@fast
 def _unknown_index(p, passive_kind):
     k = 0
     for i in range(p):
@@ -43,7 +43,7 @@ def _unknown_index(p, passive_kind):
     return k
 
 
-@njit(cache=True)
+@fast
 def _balance_residual(x, q_row, v_row, tree, frames, bushings, inertia, gravity,
                       joint_damping, passive_kind, passive_q, passive_v, friction,
                       friction_state, x_hold, moment_scale_m, work, generalized, quaternion,
@@ -93,7 +93,7 @@ def quasi_static_balance(q, tree, frames, bushings, inertia, gravity, passive_ki
     n, nv = q.shape[0], generalized_out.shape[1]
     nx = x0.shape[0]
     nb, nf = tree[0].shape[0], frames[0].shape[0]
-    work = _workspace(nb, nf, 1, bushings[0].shape[0])
+    work = _workspace(nb, nf, np.int64(1), bushings[0].shape[0])
     quaternion = np.empty(4)
     v = np.zeros((1, nv))
     zero_damping = np.zeros(nv)
@@ -115,7 +115,8 @@ def quasi_static_balance(q, tree, frames, bushings, inertia, gravity, passive_ki
             friction_state[p] = 2
     if n > 0:
         # The bodies welded to the world, once: the residuals skip them.
-        _block_kinematics(q, v, 0, 1, False, tree, frames, work, False, False)
+        _block_kinematics(q, v, np.int64(0), np.int64(1), np.bool_(False), tree, frames, work,
+                          np.bool_(False), np.bool_(False))
     for s in range(n):
         row = q[s:s + 1]
         for j in range(nx):
