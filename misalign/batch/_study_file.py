@@ -59,7 +59,7 @@ from misalign.batch._study_specs import (NOT_SWEPT, OPTIMISE_KINDS,  # noqa: F40
                                          SweepAxis, TrajectorySpec, _checked, _optimise,
                                          _sweep, _table, apply_values, default_bounds,
                                          parameter_paths)
-from misalign.settings._study import SettingsError, StudySettings, _build
+from misalign.settings._study import SettingsError, StudySettings, build_fields
 from misalign.util._errors import one_line
 
 
@@ -145,7 +145,7 @@ def _trajectories(table, where, directory):
             raise SettingsError(f"{where} [trajectories]: field files: {pattern!r} matches "
                                 "no file")
         resolved += [m for m in matches if m not in resolved]
-    spec = _build(TrajectorySpec, table, f"{where} [trajectories]")
+    spec = build_fields(TrajectorySpec, table, f"{where} [trajectories]")
     spec = dataclasses.replace(spec, files=tuple(resolved))
     if not spec.protocol and not spec.files:
         raise SettingsError(f"{where} [trajectories]: no trajectory: set protocol = true "
@@ -178,7 +178,7 @@ def parse_study(table: dict, path: Path, text_sha256: str = "") -> StudyFile:
         if key in table:
             settings_table[key] = table[key]
     settings_table.setdefault("level", "quasi-static")
-    settings = _build(StudySettings, settings_table, f"{where} [settings]")
+    settings = build_fields(StudySettings, settings_table, f"{where} [settings]")
     if "seed" in table:
         seed = table["seed"]
         if isinstance(seed, bool) or not isinstance(seed, int):
@@ -199,7 +199,7 @@ def parse_study(table: dict, path: Path, text_sha256: str = "") -> StudyFile:
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}", name):
         raise SettingsError(f"{where}: field name must be letters, digits, '.', '_' or '-' "
                             f"(it names the output directory results/NAME), got {name!r}")
-    cohort = _checked(_build(CohortSpec, _table(table.get("cohort", {}), where, "cohort"),
+    cohort = _checked(build_fields(CohortSpec, _table(table.get("cohort", {}), where, "cohort"),
                              f"{where} [cohort]"), where, "cohort.")
     trajectories = _trajectories(table.get("trajectories", {}), where, path.parent)
     sweep = _sweep(table.get("sweep", {}), where, settings, designs)

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 
 from misalign.settings._ranges import bounded, range_violation
-from misalign.settings._study import SettingsError, StudySettings, _build, validate
+from misalign.settings._study import SettingsError, StudySettings, build_fields, validate
 from misalign.util._errors import one_line
 
 
@@ -205,7 +205,7 @@ def _optimise(entries, where, base, designs):
         if kind not in OPTIMISE_KINDS:
             raise SettingsError(f"{here}: field kind must be one of "
                                 f"{', '.join(OPTIMISE_KINDS)}, got {kind!r}")
-        spec = _build(OptimiseSpec, entry, here)
+        spec = build_fields(OptimiseSpec, entry, here)
         for name in (spec.design, spec.reference):
             if name not in DESIGNS:
                 raise SettingsError(f"{here}: unknown design {name!r} (known: "

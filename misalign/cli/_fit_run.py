@@ -13,7 +13,7 @@ import misalign
 from misalign import d2 as d2_module
 from misalign.d2.models import PolynomialD2
 from misalign.trajectory import cohort as cohort_module
-from misalign.trajectory.reading import rotation_defects
+from misalign.trajectory.poses import rotation_defects
 from misalign.util._errors import InputError
 from misalign.wrist import _chain as wrist
 

@@ -32,25 +32,11 @@ from misalign.trajectory.opensim import (OPENSIM_SUFFIXES, opensim_default_mappi
 from misalign.trajectory.samples import TrajectoryError
 from misalign.trajectory.times import (_FORMAT_DESCRIPTIONS, _HALF_DAY_S, _SECONDS_PER_DAY,
                                        _detect_time_format, _parse_time)
+from misalign.trajectory.poses import ROTATION_ORTHONORMALITY_TOLERANCE, rotation_defects
 from misalign.trajectory.units import _DECIMAL_CONTEXT, _radians_from_degrees_decimal
 
 __all__ = ["RecordedSeries", "read_recording", "parse_column_mapping", "CANONICAL_COLUMNS",
            "ROTATION_ORTHONORMALITY_TOLERANCE", "rotation_defects"]
-
-# Largest deviation of a pose file's rotation from orthonormality (Frobenius norm of
-# R^T R - I) still taken as a rotation; tracking noise is ~1e-3, garbage is ~1.
-ROTATION_ORTHONORMALITY_TOLERANCE = 0.05
-
-
-def rotation_defects(rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(|R^T R - I| in the Frobenius norm, whether it is refused) for each of (N, 3, 3)
-    rotation matrices read from a file: refused above the tolerance or with det R <= 0
-    (a reflection), and when not finite. Every reader of poses checks with this."""
-    orthonormality_error = np.linalg.norm(
-        np.swapaxes(rotations, -1, -2) @ rotations - np.eye(3), axis=(-2, -1))
-    refused = (~(orthonormality_error <= ROTATION_ORTHONORMALITY_TOLERANCE)
-               | ~(np.linalg.det(rotations) > 0))
-    return orthonormality_error, refused
 
 _TIME_COLUMN = "time_s"
 _ANGLE_COLUMNS = ("rud_deg", "rud_rad", "fe_deg", "fe_rad")

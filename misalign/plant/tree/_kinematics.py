@@ -92,6 +92,8 @@ def _block_kinematics(q, v, start, count, with_velocity, tree, frames, work, ski
     samples are independent and the processor overlaps them. Only the frames the loads
     need (the first ``frames[3][0]``) unless ``all_frames``; bodies welded to the world
     are skipped when ``skip_fixed`` (the workspace already holds them)."""
+    # Long: one fused pass (bodies outer, samples inner) over the workspace; each
+    # helper split out is one more function numba compiles at a first run.
     (parent, joint_type, joint_q, joint_v, axis, R_PF, p_PF, R_MB, p_MB, fixed, plain) = tree
     frame_body, R_BF, p_BF, hot = frames
     XB, VB, XF, VF = work[0], work[1], work[2], work[3]
@@ -245,6 +247,8 @@ def _block_generalized(v, start, count, with_velocity, tree, frames, bushings, i
     and moment arrays end up holding each body's subtree load about the world origin.
     Only the velocities ``wanted`` (a boolean per velocity) are computed; the others
     hold the joint damping term alone."""
+    # Long: gravity, bushings, joint damping and the backward pass over the subtree
+    # loads in one compiled loop sharing the workspace; splits cost first-run compiles.
     (parent, joint_type, joint_q, joint_v, axis, R_PF, p_PF, R_MB, p_MB, fixed, plain) = tree
     mass, com = inertia
     bushing_A, bushing_C, constants = bushings

@@ -90,6 +90,8 @@ def quasi_static_balance(q, tree, frames, bushings, inertia, gravity, passive_ki
     unknowns, ``generalized_out`` (N, nv) the generalized forces at the solution.
     Returns the index of the first sample that did not converge, or -1.
     """
+    # Long: the Newton iteration, its chord Jacobian and the joints' stick-slip state
+    # carried from sample to sample, in one compiled loop that shares them.
     n, nv = q.shape[0], generalized_out.shape[1]
     nx = x0.shape[0]
     nb, nf = tree[0].shape[0], frames[0].shape[0]

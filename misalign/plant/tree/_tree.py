@@ -55,6 +55,23 @@ def _pose_arrays(X):
 def kinematic_tree(system, context) -> KinematicTree:
     """Read the configured plant into a KinematicTree (see the module docstring)."""
     plant = system.plant
+    slots, tree, inertia = _bodies(plant, context)
+    bushing_elements = [plant.get_force_element(ForceElementIndex(i))
+                        for i in range(plant.num_force_elements())]
+    bushing_elements = [e for e in bushing_elements if isinstance(e, LinearBushingRollPitchYaw)]
+    frames, frame_slots = _frames(system, context, slots, bushing_elements)
+    return KinematicTree(
+        body_slots=slots, tree=tree, frames=frames, frame_slots=frame_slots,
+        bushings=_bushings(context, frame_slots, bushing_elements),
+        bushing_slots={e.index(): k for k, e in enumerate(bushing_elements)},
+        inertia=inertia, joint_damping=_joint_damping(plant, context),
+        gravity=np.array(plant.gravity_field().gravity_vector(), dtype=float),
+        nq=plant.num_positions(), nv=plant.num_velocities())
+
+
+def _bodies(plant, context):
+    """(body slots, the tree's arrays, (mass, com)): bodies ordered by depth, so a
+    parent's slot always comes before its children's."""
     world = plant.world_body().index()
     inboard = {}
     for index in plant.GetJointIndices():
@@ -91,8 +108,7 @@ def kinematic_tree(system, context) -> KinematicTree:
         if kind is None:
             raise InputError(f"joint {joint.name()}: type {joint.type_name()} is not supported "
                              "(weld, revolute, prismatic and floating joints are)")
-        parent_index = joint.parent_body().index()
-        parent[k] = slots.get(parent_index, -1)
+        parent[k] = slots.get(joint.parent_body().index(), -1)
         # Welded (through welds) to the world: never moves.
         fixed[k] = kind == WELD and (parent[k] < 0 or fixed[parent[k]])
         joint_type[k] = kind
@@ -115,16 +131,19 @@ def kinematic_tree(system, context) -> KinematicTree:
         inertia = plant.get_body(b).CalcSpatialInertiaInBodyFrame(context)
         mass[k] = inertia.get_mass()
         com[k] = inertia.get_com()
+    tree = (parent, joint_type, joint_q, joint_v, axis, R_PF, p_PF, R_MB, p_MB, fixed, plain)
+    return slots, tree, (mass, com)
 
-    bushing_elements = [plant.get_force_element(ForceElementIndex(i))
-                        for i in range(plant.num_force_elements())]
-    bushing_elements = [e for e in bushing_elements if isinstance(e, LinearBushingRollPitchYaw)]
+
+def _frames(system, context, slots, bushing_elements):
+    """((frame body slots, R_BF, p_BF, [hot]), frame index -> slot). The frames the loads
+    need come first (bushings, the rigid mount's cuff): the kernels update only those
+    ``hot`` ones per sample; the rest are for drawing."""
+    world = system.plant.world_body().index()
     frames = {}
     for element in bushing_elements:
         for frame in (element.frameA(), element.frameC()):
             frames.setdefault(frame.index(), frame)
-    # The frames the loads need come first (bushings, the rigid mount's cuff): the
-    # kernels update only those per sample; the rest are for drawing.
     frames.setdefault(system.frame("exo_forearm_cuff").index(), system.frame("exo_forearm_cuff"))
     hot = len(frames)
     for frame in system.frames.values():
@@ -139,7 +158,12 @@ def kinematic_tree(system, context) -> KinematicTree:
         frame_body[k] = slots[frame.body().index()]
         R_BF[k], p_BF[k] = _pose_arrays(frame.CalcPoseInBodyFrame(context))
     frame_slots = {frame.index(): k for k, frame in enumerate(frame_list)}
+    return (frame_body, R_BF, p_BF, np.array([hot], dtype=np.int64)), frame_slots
 
+
+def _bushings(context, frame_slots, bushing_elements):
+    """(frame A slots, frame C slots, (N, 12) constants: torque stiffness and damping,
+    force stiffness and damping) of the plant's bushings."""
     bushing_A = np.array([frame_slots[e.frameA().index()] for e in bushing_elements],
                          dtype=np.int64)
     bushing_C = np.array([frame_slots[e.frameC().index()] for e in bushing_elements],
@@ -148,25 +172,17 @@ def kinematic_tree(system, context) -> KinematicTree:
         e.GetTorqueStiffnessConstants(context), e.GetTorqueDampingConstants(context),
         e.GetForceStiffnessConstants(context), e.GetForceDampingConstants(context)])
         for e in bushing_elements]).reshape(len(bushing_elements), 12)
+    return bushing_A, bushing_C, constants
 
+
+def _joint_damping(plant, context) -> np.ndarray:
     damping = np.zeros(plant.num_velocities())
     for index in plant.GetJointIndices():
         joint = plant.get_joint(index)
         if joint.num_velocities() > 0:
             start = joint.velocity_start()
             damping[start:start + joint.num_velocities()] = joint.GetDampingVector(context)
-
-    return KinematicTree(
-        body_slots=slots,
-        tree=(parent, joint_type, joint_q, joint_v, axis, R_PF, p_PF, R_MB, p_MB, fixed,
-              plain),
-        frames=(frame_body, R_BF, p_BF, np.array([hot], dtype=np.int64)),
-        frame_slots=frame_slots,
-        bushings=(bushing_A, bushing_C, constants),
-        bushing_slots={e.index(): k for k, e in enumerate(bushing_elements)},
-        inertia=(mass, com), joint_damping=damping,
-        gravity=np.array(plant.gravity_field().gravity_vector(), dtype=float),
-        nq=plant.num_positions(), nv=plant.num_velocities())
+    return damping
 
 
 @dataclass(frozen=True)
