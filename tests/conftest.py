@@ -1,7 +1,6 @@
 """Shared fixtures: short motions and cases on the registry's cached plants."""
 
 import dataclasses
-import os
 
 import numpy as np
 import pytest
@@ -21,9 +20,6 @@ def linear_d2(rud_rad, fe_rad):
 linear_d2.name = "linear-test-law"
 
 
-# Draw the study's plot in-process: only tests/test_plot_process.py starts the helper
-# (misalign.runs._plot_process), instead of every in-process study of the suite.
-os.environ["MISALIGN_PLOT_PROCESS"] = "0"
 
 
 @pytest.fixture(scope="session")

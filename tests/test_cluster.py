@@ -81,17 +81,17 @@ def _exit_probes(directory, cluster):
     return sorted(path.name.replace(f"-{pid}", "") for path in directory.iterdir())
 
 
-def test_a_closed_worker_runs_its_exit_handlers_but_skips_the_teardown(tmp_path):
-    for name in ("plain", "fast"):
+def test_a_closed_worker_exits_normally(tmp_path):
+    """A local worker that closes runs its atexit handlers and the interpreter's own
+    teardown: no private exit path (the plain LocalCluster is the reference)."""
+    for name in ("plain", "ours"):
         (tmp_path / name).mkdir()
-    # Without the plugin the interpreter's teardown frees the probe; with it (every local
-    # cluster's workers have it), only the atexit handler ran, and close() returned
-    # once the process had gone.
     from distributed import LocalCluster
     plain = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                          host="127.0.0.1", dashboard_address=None)
     assert _exit_probes(tmp_path / "plain", plain) == ["atexit", "teardown"]
-    assert _exit_probes(tmp_path / "fast", Cluster(workers=1).__enter__()) == ["atexit"]
+    assert _exit_probes(tmp_path / "ours", Cluster(workers=1).__enter__()) == [
+        "atexit", "teardown"]
 
 
 def _rows(context, cases):

@@ -13,7 +13,6 @@ _EXPORTS = {
     "CohortRun": "_cohort_study",
     "CohortSpec": "_study_specs",
     "DESIGN_COST": "_cases",
-    "FastExit": "_worker_exit",
     "GRID_POINTS": "_optimise",
     "JOURNAL": "_case_table",
     "LEADING_COLUMNS": "_case_run",

@@ -118,8 +118,6 @@ class Cluster:
                         host="127.0.0.1", dashboard_address=None, silence_logs=50,
                         env=WORKER_ENVIRONMENT)
                 self.client = Client(self.cluster, set_as_default=False)
-                from misalign.batch._worker_exit import FastExit
-                self.client.register_plugin(FastExit())
         except (OSError, TimeoutError) as error:
             self.close()
             where = f"scheduler {self.scheduler}" if self.scheduler else "a local cluster"
@@ -134,7 +132,7 @@ class Cluster:
     def close_in_background(self):
         """Start closing on a thread and return at once; ``close()`` (leaving the
         ``with``) waits for it: the caller writes its tables and report meanwhile
-        instead of after the workers have stopped (``misalign.batch._worker_exit``)."""
+        instead of after the workers have stopped."""
         if self._closing is None:
             self._closing = threading.Thread(target=self._close_now, daemon=True,
                                              name="misalign-cluster-close")

@@ -36,7 +36,6 @@ Example:
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -109,40 +108,11 @@ def _main(parser, arguments):
             return 2
         from misalign.cli._study_files import run_study_file
         return run_study_file(parser.prog, arguments)
-    plotter = None
-    if _one_case_asked(arguments) and os.environ.get(PLOT_PROCESS_VARIABLE, "1") != "0":
-        # The plot's matplotlib loads on the second core while the study runs.
-        from misalign.runs._plot_process import PlotProcess
-        plotter = PlotProcess()
-    try:
-        return _study(parser, arguments, plotter)
-    finally:
-        if plotter is not None:
-            plotter.close()
+    return _study(parser, arguments)
 
 
-# Set to 0 to draw the plot in this process (the tests do, but for the helper's own).
-PLOT_PROCESS_VARIABLE = "MISALIGN_PLOT_PROCESS"
-
-
-def _one_case_asked(arguments) -> bool:
-    """Whether the flags ask for one case (one design, human and d2 model)."""
-    def single(value):
-        return value is not None and "," not in value and value.strip() not in ("all", "list")
-    return (single(arguments.design) and arguments.config is None
-            and (arguments.human is None or single(arguments.human))
-            and (arguments.d2_model is None or single(arguments.d2_model)))
-
-
-def _input_errors():
-    """The library's bad-input errors, imported when one is raised: the library (hence
-    numba) loads only after a long recording has started loading on a thread."""
-    from misalign.runs._runner import INPUT_ERRORS
-    return INPUT_ERRORS
-
-
-def _study(parser, arguments, plotter):
-    from misalign.runs._recording import TrajectoryAhead, worth_loading_ahead
+def _study(parser, arguments):
+    from misalign.runs._runner import INPUT_ERRORS, run_study
     notice = reporter(parser.prog)
     if arguments.design == "list":
         print(design_list())
@@ -152,12 +122,6 @@ def _study(parser, arguments, plotter):
         if arguments.design is None and not arguments.config:
             raise InputError("--design is required (--design list shows them)")
         settings = settings_from_arguments(arguments)
-        # A long recording is read on a thread (misalign.runs._recording) while the
-        # engine is imported and set up.
-        ahead = TrajectoryAhead(settings) if worth_loading_ahead(settings) else None
-        # The library (hence numba) is imported only here: a study file's client must
-        # not hold numba before its cluster starts (misalign.cli._study_files).
-        from misalign.runs._runner import run_study
         if arguments.out:
             # An unusable destination is refused before the study runs, not after.
             from misalign.runs._report import check_output_directory
@@ -172,15 +136,15 @@ def _study(parser, arguments, plotter):
                                png=arguments.png)
         check_frame_time(arguments.time)
         check_port_number(arguments.port)
-        runs = run_study(settings, report=notice, trajectory_ahead=ahead)
+        runs = run_study(settings, report=notice)
         check_frame_time(arguments.time, runs)
-    except _input_errors() as error:
+    except INPUT_ERRORS as error:
         print(f"{parser.prog}: error: {one_line(error)}", file=sys.stderr)
         return 2
     from misalign.runs._runner import format_metrics, write_study
     out_dir = Path(arguments.out) if arguments.out else default_out_dir(settings, runs)
     if len(runs) == 1:
-        write_study(runs[0], out_dir, plotter=plotter)
+        write_study(runs[0], out_dir)
         print(format_metrics(runs[0]))
         print(f"wrote {out_dir / ('timeseries.' + settings.timeseries_format)}, summary.json, "
               "motion.mot, strap_loads.png")

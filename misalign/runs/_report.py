@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from misalign.levels._metrics import cuff_pressure_kpa, cuff_shear_kpa, joint_units
-from misalign.runs._strap_plot import AXES, PlotHere
+from misalign.runs._strap_plot import AXES, plot_strap_loads
 from misalign.util._errors import InputError
 
 
@@ -167,24 +167,17 @@ def write_json(path, value):
         stream.write("\n")
 
 
-def write_case_files(directory, *, columns, summary, plot_title, timeseries_format="csv",
-                     plotter=None):
+def write_case_files(directory, *, columns, summary, plot_title, timeseries_format="csv"):
     """timeseries.csv (or .parquet), summary.json, motion.mot and strap_loads.png into an
-    existing directory. ``plotter.start(path, columns, title)`` begins the plot and
-    returns the call that finishes it (default ``misalign.runs._strap_plot.PlotHere``, in this
-    process; the study command passes a ``misalign.runs._plot_process.PlotProcess`` started at
-    launch, which draws while the other files are written)."""
+    existing directory."""
     directory = Path(directory)
-    png = directory / "strap_loads.png"
-    # A plot process draws while the other files are written (misalign.runs._plot_process).
-    finish_plot = (plotter or PlotHere()).start(png, columns, plot_title)
     if timeseries_format == "parquet":
         write_parquet(directory / "timeseries.parquet", columns)
     else:
         write_csv(directory / "timeseries.csv", columns)
     write_motion_mot(directory / "motion.mot", columns, plot_title)
     write_json(directory / "summary.json", summary)
-    finish_plot()
+    plot_strap_loads(directory / "strap_loads.png", columns, plot_title)
 
 
 # Marks a directory as one misalign wrote, so a rerun may replace it whole.

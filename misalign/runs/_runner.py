@@ -30,7 +30,7 @@ from misalign.levels._readout import Loads
 from misalign.levels._segments import recording_columns, with_segment_rates
 from misalign.plant._settings import validate_settings
 from misalign.settings._study import StudySettings
-from misalign.runs._recording import StudyError, TrajectoryAhead, load_study_trajectory
+from misalign.runs._recording import StudyError, load_study_trajectory
 from misalign.runs._selection import (Selection, selected_d2_models,  # noqa: F401
                                       selected_designs, selected_humans)
 from misalign.trajectory import Trajectory
@@ -154,13 +154,10 @@ def run_case(settings: StudySettings, design, trajectory: Trajectory, *, d2_mode
 
 
 def run_study(settings: StudySettings, report=None, *, fallback=False,
-              trajectory: Trajectory | None = None,
-              trajectory_ahead: TrajectoryAhead | None = None) -> list:
+              trajectory: Trajectory | None = None) -> list:
     """Every selected design x d2 model on the study's trajectory; a list of StudyRun.
 
-    ``trajectory``: the settings' recording, already loaded (the viewer's re-runs);
-    ``trajectory_ahead``: the same settings' recording already loading on a thread
-    (misalign.runs._recording), taken where this would load it.
+    ``trajectory``: the settings' recording, already loaded (the viewer's re-runs).
 
     A design with passive degrees of freedom asked for the kinematic level runs at the
     quasi-static level instead (with a note) in a comparison or when ``fallback``; a
@@ -187,12 +184,7 @@ def run_study(settings: StudySettings, report=None, *, fallback=False,
         raise StudyError(f"level kinematic needs every degree of freedom prescribed; "
                          f"{passive[0].name} has {passive_description(system)} "
                          "(use --level quasi-static or dynamic)")
-    if trajectory is None and trajectory_ahead is not None:
-        # numba's one-time set-up meanwhile, on this core (the read releases the GIL).
-        from misalign.plant.tree._kernels import load_compiled_kernels
-        load_compiled_kernels()
-        trajectory = trajectory_ahead.take(report)
-    elif trajectory is None:
+    if trajectory is None:
         trajectory = load_study_trajectory(settings, report=report)
     if trajectory.d2_mm is None:
         d2_names = usable_d2_models(settings, trajectory, d2_names,
@@ -297,22 +289,20 @@ def plot_title(run: StudyRun) -> str:
             f"{run.level}; human {run.human_name}, d2 model {run.d2_model_name}")
 
 
-def fill_case_directory(run: StudyRun, directory, plotter=None):
+def fill_case_directory(run: StudyRun, directory):
     from misalign.runs._report import timeseries_columns, write_case_files
     columns = recording_columns(
         timeseries_columns(run.motion, run.loads, run.settings, run.case.centre_offset_mm),
         run.trajectory)
     write_case_files(directory, columns=columns, summary=summary_of(run),
                      plot_title=plot_title(run),
-                     timeseries_format=run.settings.timeseries_format, plotter=plotter)
+                     timeseries_format=run.settings.timeseries_format)
 
 
-def write_study(run: StudyRun, out_dir, plotter=None) -> Path:
-    """One case's files, atomically, into out_dir (``plotter``: see
-    ``misalign.runs._report.write_case_files``)."""
+def write_study(run: StudyRun, out_dir) -> Path:
+    """One case's files, atomically, into out_dir."""
     from misalign.runs._report import replace_directory
-    return replace_directory(out_dir, lambda staging: fill_case_directory(
-        run, staging, plotter=plotter))
+    return replace_directory(out_dir, lambda staging: fill_case_directory(run, staging))
 
 
 def format_metrics(run: StudyRun) -> str:

@@ -1,5 +1,5 @@
-"""The study's plot, strap_loads.png: matplotlib and numpy only, so that a helper process
-can import it (and matplotlib) without the engine (``misalign.runs._plot_process``)."""
+"""The study's plot, strap_loads.png: the wrist angles, the hand strap's displacement and
+its force over time, every series decimated to its buckets' extremes."""
 
 from __future__ import annotations
 
@@ -49,26 +49,10 @@ def plotted_series(columns) -> dict:
     return {name: decimated_for_plot(t, columns[name]) for name in PLOTTED}
 
 
-def placeholder_series() -> dict:
-    """A ``plotted_series`` of the same shape as a real one (a forearm line included),
-    for drawing the figure once before the study's data exist."""
-    time_s = np.linspace(0.0, 40.0, 2 * PLOT_BUCKETS)
-    return {name: (time_s, np.sin(time_s + k)) for k, name in enumerate(PLOTTED)}
-
-
 def plot_strap_loads(path, columns, title):
     """strap_loads.png: the wrist angles, the hand strap's displacement and its force
     over time (series decimated to ``PLOT_BUCKETS`` min/max pairs)."""
     draw_strap_loads(path, plotted_series(columns), title)
-
-
-class PlotHere:
-    """The plotter that draws in this process (``misalign.runs._plot_process.PlotProcess`` is
-    the other): ``start`` returns ``finish()``, which draws."""
-
-    @staticmethod
-    def start(path, columns, title):
-        return lambda: plot_strap_loads(path, columns, title)
 
 
 def draw_strap_loads(path, series, title):
@@ -77,10 +61,8 @@ def draw_strap_loads(path, series, title):
 
 
 class StrapLoadsFigure:
-    """The plot's frame (three axes, their labels, the layout) built before its data:
-    the plot helper builds one and draws it once while the study runs, so that only the
-    lines, legends and title are left for when the data arrive (about a quarter of the
-    draw). ``draw`` gives the same bytes on a fresh frame or on one drawn before."""
+    """The plot's frame (three axes, their labels, the layout); ``draw`` adds the lines,
+    legends and title and saves it."""
 
     def __init__(self):
         # The object-oriented API without pyplot: pyplot's import and its figure manager
@@ -97,11 +79,6 @@ class StrapLoadsFigure:
         bottom.set_ylabel("strap force on hand (N)")
         bottom.set_xlabel("time (s)")
         self.figure.subplots_adjust(left=0.08, right=0.98, top=0.96, bottom=0.06, hspace=0.08)
-
-    def draw_frame(self):
-        """Draw the empty frame once (its ticks, fonts and text layouts made)."""
-        import io
-        self.figure.savefig(io.BytesIO(), format="png", dpi=110)
 
     def draw(self, path, series, title):
         """The series' lines, the legends and the title, saved as PNG to ``path``."""
