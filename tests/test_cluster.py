@@ -34,6 +34,7 @@ def _config():
     return {key: dask.config.get(key) for key in CLUSTER_CONFIG}
 
 
+@pytest.mark.slow
 def test_local_workers_run_with_the_cluster_settings():
     with Cluster(workers=1) as cluster:
         cluster.wait_for_workers(1)
@@ -81,6 +82,7 @@ def _exit_probes(directory, cluster):
     return sorted(path.name.replace(f"-{pid}", "") for path in directory.iterdir())
 
 
+@pytest.mark.slow
 def test_a_closed_worker_exits_normally(tmp_path):
     """A local worker that closes runs its atexit handlers and the interpreter's own
     teardown: no private exit path (the plain LocalCluster is the reference)."""
@@ -99,6 +101,7 @@ def _rows(context, cases):
     return case_run.evaluate_batch(context, cases)
 
 
+@pytest.mark.slow
 def test_the_workers_d2_models_carry_their_domain_and_give_the_same_rows():
     from misalign.batch._cases import grid_cases
     from misalign.batch._cohort_study import study_context, with_d2_models

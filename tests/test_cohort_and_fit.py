@@ -77,6 +77,7 @@ def test_split_is_random_disjoint_and_reproducible():
         c.split(fit_subjects=26)
 
 
+@pytest.mark.slow
 def test_csv_round_trip_both_layouts(small_cohort, tmp_path):
     from misalign import fit
     path = small_cohort.to_csv(tmp_path / "poses.csv", layout="poses")
@@ -96,6 +97,7 @@ def _run_fit(*arguments, cwd=None):
                           capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
+@pytest.mark.slow
 def test_fit_cli_default_cohort_end_to_end(tmp_path):
     out = tmp_path / "fit.json"
     result = _run_fit("--out", str(out))
@@ -175,6 +177,7 @@ def test_polynomial_model_fit_round_trip_and_domain():
                                rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_published_truth_cohort_matches_the_papers_levels():
     law, settings = cohort.TRUTHS["published"]
     c = cohort.make_cohort(subjects=25, seed=0, settings=settings, truth_d2_law=law)
@@ -203,6 +206,7 @@ def test_published_truth_cohort_matches_the_papers_levels():
     assert default.settings.d2_noise_sd_mm == 0.0
 
 
+@pytest.mark.slow
 def test_fit_cli_recovers_the_published_truth(tmp_path):
     """Poses -> IK -> fit on 9 -> the recovered law against the truth on the 16
     held-out subjects, on the published-truth cohort.
@@ -248,6 +252,7 @@ def test_fit_cli_recovers_the_published_truth(tmp_path):
             < forms["polynomial"]["truth_check_synthetic"]["held_out_rms_mm"])
 
 
+@pytest.mark.slow
 def test_fit_cli_published_truth_is_byte_reproducible(tmp_path):
     args = ("--truth", "published", "--subjects", "5", "--fit-subjects", "3", "--seed", "7")
     a, b = tmp_path / "a.json", tmp_path / "b.json"
@@ -261,6 +266,7 @@ def test_fit_cli_published_truth_is_byte_reproducible(tmp_path):
     assert document["chosen_form"] in document["forms"]
 
 
+@pytest.mark.slow
 def test_fit_cli_is_byte_reproducible_and_runs_sga(tmp_path):
     args = ("--subjects", "4", "--fit-subjects", "2", "--method", "sga",
             "--generations", "40", "--seed", "11")
@@ -297,6 +303,7 @@ def _good_rows(n=60):
     return [[f"S{i % 3}", a, b, c] for i, (a, b, c) in enumerate(zip(rud, fe, d2_mm))]
 
 
+@pytest.mark.slow
 def test_fit_cli_bad_inputs(tmp_path):
     out = tmp_path / "fit.json"
     _assert_one_line_error(_run_fit("--csv", str(tmp_path / "missing.csv"), "--out", str(out)),
@@ -325,6 +332,7 @@ def test_fit_cli_bad_inputs(tmp_path):
                                     "--fit-subjects", "2", "--out", str(out)), out, "--truth")
 
 
+@pytest.mark.slow
 def test_fit_cli_on_a_good_csv(tmp_path):
     out = tmp_path / "fit.json"
     good = _angles_csv(tmp_path / "good.csv", _good_rows(90))

@@ -225,7 +225,9 @@ def test_bad_threshold_from_python_is_refused_naming_the_field(changes, field):
 
 # ---- B. posture and gravity ----------------------------------------------------------
 
-@pytest.mark.parametrize("posture", list(DOCUMENTED_GRAVITY))
+@pytest.mark.parametrize("posture", [
+    p if p == "thumb-up" else pytest.param(p, marks=pytest.mark.slow)
+    for p in DOCUMENTED_GRAVITY])
 def test_each_posture_gives_the_documented_gravity_vector(posture, tmp_path):
     settings = StudySettings(posture=posture)
     assert settings.gravity_in_forearm_m_s2 == DOCUMENTED_GRAVITY[posture]
@@ -292,6 +294,7 @@ def test_config_with_posture_and_disagreeing_gravity_is_refused(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_posture_flag_overrides_the_config_gravity(tmp_path):
     config = write_config(tmp_path / "g.toml",
                           "gravity_in_forearm_m_s2 = [0.0, 0.0, 0.0]\n")
@@ -351,6 +354,7 @@ def readme_posture_table():
     return rows
 
 
+@pytest.mark.slow
 def test_posture_comparison_is_as_documented():
     """README's table, re-run: fixed_axis on the shipped trial, robot-led kinematic and
     human-led quasi-static, in each posture."""
@@ -381,6 +385,7 @@ def test_posture_comparison_is_as_documented():
         assert len({runs[p, mode].metrics["comfort"] for p in DOCUMENTED_GRAVITY}) == 1
 
 
+@pytest.mark.slow
 def test_timeseries_carries_the_shear_whose_peak_the_metrics_report(tmp_path):
     assert main(["--design", "fixed_axis", "--out", str(tmp_path)]) == 0
     columns = np.genfromtxt(tmp_path / "timeseries.csv", delimiter=",", names=True)

@@ -53,7 +53,8 @@ class Comparison:
         self.header, self.rows = read_comparison(self.out)
 
 
-@pytest.fixture(scope="module", params=["quasi-static", "kinematic"])
+@pytest.fixture(scope="module",
+                params=["quasi-static", pytest.param("kinematic", marks=pytest.mark.slow)])
 def every_design(request, tmp_path_factory):
     """--design all on the shipped trial (40 s, robot-led), at both static levels."""
     out = tmp_path_factory.mktemp(f"all-{request.param}") / "out"
@@ -182,6 +183,7 @@ def test_physical_sanity_on_the_shipped_robot_led_trial(every_design):
 
 # ---- several d2 models ----------------------------------------------------------------
 
+@pytest.mark.slow
 def test_several_d2_models_nest_the_case_directories(two_by_two):
     out, rows = two_by_two.out, two_by_two.rows
     pairs = sorted((row["d2_model"], row["design"]) for row in rows)
@@ -202,6 +204,7 @@ def test_several_d2_models_nest_the_case_directories(two_by_two):
          OUTPUT_MARKER])
 
 
+@pytest.mark.slow
 def test_d2_model_drives_the_answer(two_by_two):
     rows = {(row["d2_model"], row["design"]): row for row in two_by_two.rows}
     # With the wrist's centre fixed, the centre aligned at neutral stays aligned: the
@@ -211,6 +214,7 @@ def test_d2_model_drives_the_answer(two_by_two):
     assert float(rows[DEFAULT_D2, "fixed_axis"]["hand_force_peak_n"]) > 5.0
 
 
+@pytest.mark.slow
 def test_same_comparison_twice_same_bytes(two_by_two, tmp_path):
     again = tmp_path / "again"
     status, _, stderr = run_captured(["--design", "fixed_axis,passive_slider", "--d2-model",
@@ -221,6 +225,7 @@ def test_same_comparison_twice_same_bytes(two_by_two, tmp_path):
         assert (again / name).read_bytes() == (two_by_two.out / name).read_bytes(), name
 
 
+@pytest.mark.slow
 def test_d2_model_all_leaves_out_the_printed_law_with_a_note(two_by_two, tmp_path):
     """Extrapolated, the printed eq. (fit_d) meets its pole inside the protocol range:
     under --d2-model all it is left out with a note (it is in the registry to show the
@@ -246,6 +251,7 @@ def test_d2_model_all_leaves_out_the_printed_law_with_a_note(two_by_two, tmp_pat
     assert float(by_d2[DEFAULT_D2]["d2_outside_domain_fraction"]) == 0.0
 
 
+@pytest.mark.slow
 def test_run_study_falls_back_when_asked(two_by_two):
     """The viewer asks run_study to fall back: one passive design at the kinematic level
     then runs quasi-static with a note, where the study command refuses it."""
@@ -260,6 +266,7 @@ def test_run_study_falls_back_when_asked(two_by_two):
         run_study(settings)
 
 
+@pytest.mark.slow
 def test_a_rerun_owns_its_directory(two_by_two, tmp_path):
     """A rerun replaces the whole directory: a file an earlier run left (a recording, a
     case of a design no longer compared) does not survive beside the new outputs; a

@@ -153,6 +153,7 @@ def test_sga_is_reproducible_by_seed():
     assert a.method == "sga" and a.seed == 7 and a.n_samples == 300 and math.isfinite(a.sse)
 
 
+@pytest.mark.slow
 def test_lsq_recovers_the_surface_and_beats_sga():
     rud, fe, z = _noisy_samples(2)
     lsq = RationalD2.fit(rud, fe, z)
@@ -172,6 +173,7 @@ def test_lsq_recovers_the_surface_and_beats_sga():
     np.testing.assert_allclose(mirrored.model(rud, fe), lsq.model(rud, fe), atol=1e-4)
 
 
+@pytest.mark.slow
 def test_lsq_does_not_park_a_pole_next_to_outliers():
     rng = np.random.default_rng(3)
     rud = rng.uniform(r(-3), r(12), 600)
@@ -208,6 +210,7 @@ def test_fit_rejects_bad_input():
         RationalD2.fit(rud, fe, np.nan_to_num(z), method="newton")
 
 
+@pytest.mark.slow
 def test_fit_weights_matter():
     rud, fe, z = _noisy_samples(5, n=400, noise_mm=0.2)
     w = np.ones_like(z)

@@ -162,6 +162,7 @@ def test_fitted_domain_comes_from_its_data_and_round_trips(tmp_path):
 angles = st.tuples(st.floats(-40, 40), st.floats(-90, 90))
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None)
 @given(st.lists(angles, min_size=1, max_size=20),
        st.sampled_from(["default", "printed", "box"]))

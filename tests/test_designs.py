@@ -164,7 +164,7 @@ def test_active_d2_follows_a_subject_offset_only_through_its_estimator(motion):
 
 @pytest.mark.parametrize("objective,key", [("peak", "hand_force_peak_n"),
                                            ("rms", "hand_force_rms_n")])
-@pytest.mark.parametrize("mode", ["robot-led", "human-led"])
+@pytest.mark.parametrize("mode", ["robot-led", pytest.param("human-led", marks=pytest.mark.slow)])
 def test_tuned_centre_is_never_worse_than_aligned(motion, objective, key, mode):
     settings = _with("fixed_axis_tuned", objective=objective)
     level = "kinematic" if mode == "robot-led" else "quasi-static"

@@ -54,7 +54,9 @@ def motion():
     return short_motion(duration_s=4.0, cycles=1)
 
 
-@pytest.mark.parametrize("case_key", ALL_CASES, ids=_ids)
+@pytest.mark.parametrize("case_key", [
+    pytest.param(case, marks=pytest.mark.slow) if case[0] == "fixed_axis_tuned" else case
+    for case in ALL_CASES], ids=_ids)
 def test_compiled_tree_equals_drake_on_random_states(case_key, motion):
     name, mode, mount = case_key
     case = make_case(name, motion, mode=mode, mount=mount)
@@ -114,7 +116,9 @@ def test_kinematic_level_equals_drake_per_sample(name, motion):
                                rtol=0, atol=1e-11)
 
 
-@pytest.mark.parametrize("case_key", PASSIVE_CASES, ids=_ids)
+@pytest.mark.parametrize("case_key", [
+    pytest.param(case, marks=pytest.mark.slow) if case[0] == "fixed_axis_tuned" else case
+    for case in PASSIVE_CASES], ids=_ids)
 def test_quasi_static_balance_zeroes_every_passive_generalized_force(case_key, motion):
     name, mode, mount = case_key
     case = make_case(name, motion, mode=mode, mount=mount)
@@ -143,7 +147,9 @@ def test_quasi_static_balance_zeroes_every_passive_generalized_force(case_key, m
                                    rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("name", list(DESIGNS))
+@pytest.mark.parametrize("name", [
+    pytest.param(name, marks=pytest.mark.slow) if name == "fixed_axis_tuned" else name
+    for name in DESIGNS])
 def test_rigid_mount_load_equals_drakes_reaction_port(name, motion):
     case = make_case(name, motion)
     trajectory = solve_or_kinematic(case)
@@ -163,7 +169,10 @@ def test_rigid_mount_load_equals_drakes_reaction_port(name, motion):
     assert np.linalg.norm(loads.forearm.torque_nm, axis=1).max() > 0.05
 
 
-@pytest.mark.parametrize("case_key", ALL_CASES, ids=_ids)
+@pytest.mark.slow
+@pytest.mark.parametrize("case_key", [
+    pytest.param(case, marks=pytest.mark.slow) if case[0] == "fixed_axis_tuned" else case
+    for case in ALL_CASES], ids=_ids)
 def test_perfect_alignment_without_gravity_gives_zero_strap_load(case_key, motion):
     name, mode, mount = case_key
     aligned = short_motion(duration_s=4.0, cycles=1, d2_model=ConstantD2(18.0))
@@ -177,6 +186,7 @@ def test_perfect_alignment_without_gravity_gives_zero_strap_load(case_key, motio
         assert np.abs(loads.forearm.force_n).max() < 1e-5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("human", list(HUMANS))
 @pytest.mark.parametrize("name", list(DESIGNS))
 @hypothesis_settings(max_examples=6, deadline=None)
@@ -214,6 +224,7 @@ def _slow_motion(d2_model=linear_d2):
     return short_motion(duration_s=12.0, cycles=1, sample_rate_hz=50.0, d2_model=d2_model)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,mode,mount", [("fixed_axis", "human-led", None),
                                              ("fixed_axis", "robot-led", "strapped"),
                                              ("passive_slider", "robot-led", None),
@@ -277,6 +288,7 @@ def test_the_stated_step_limit_is_the_real_one():
         simulate(above, check_stability=False)
 
 
+@pytest.mark.slow
 def test_a_long_dynamic_run_reports_its_progress(monkeypatch):
     import misalign.levels._dynamic as simulation
     monkeypatch.setattr(simulation, "PROGRESS_STEPS", 100)
@@ -286,6 +298,7 @@ def test_a_long_dynamic_run_reports_its_progress(monkeypatch):
     assert [note.split(": ")[1].split(" ")[0] for note in notes[1:]] == ["25", "50", "75"]
 
 
+@pytest.mark.slow
 @given(rows=st.lists(st.tuples(*[st.floats(allow_nan=False, allow_infinity=False,
                                            min_value=-1e150, max_value=1e150)] * 3),
                      min_size=1, max_size=40),

@@ -48,7 +48,9 @@ def _fe_only_motion(d2_model, duration_s=4.0, rud_deg=0.0):
 
 
 @pytest.mark.parametrize("human", list(HUMANS))
-@pytest.mark.parametrize("design", list(DESIGNS))
+@pytest.mark.parametrize("design", [
+    pytest.param(name, marks=pytest.mark.slow) if name == "fixed_axis_tuned" else name
+    for name in DESIGNS])
 def test_engine_equals_drake_for_every_human_model(design, human, motion):
     """The fast paths on each human's plant: kinematic statics (or the quasi-static
     balance, for designs with passive joints) against Drake's per-sample evaluation."""
@@ -220,7 +222,9 @@ def test_two_row_human_departs_from_the_chain_smoothly_with_rud():
     assert peaks[1.0] - peaks[0.0] < peaks[3.0] - peaks[0.0] < 0.25
 
 
-@pytest.mark.parametrize("design", list(DESIGNS))
+@pytest.mark.parametrize("design", [
+    pytest.param(name, marks=pytest.mark.slow) if name == "fixed_axis_tuned" else name
+    for name in DESIGNS])
 def test_fixed_pivot_aligned_at_neutral_leaves_every_design_unloaded(design):
     """A wrist that turns about one fixed centre, with the exo's centre on it: no design
     is misaligned (active_d2's estimator is the same constant), so no strap is loaded
@@ -274,6 +278,7 @@ def test_one_plant_per_human_model_is_cached_and_reused(motion):
     assert [j.name() for j in first.system.human_joints] == list(HUMANS["two_row"].joint_names)
 
 
+@pytest.mark.slow
 def test_study_cli_compares_designs_against_every_human_model(tmp_path):
     out = tmp_path / "humans"
     status, stdout, stderr = run_study_command(

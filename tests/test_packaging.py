@@ -6,6 +6,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 from misalign.plant.designs import DESIGNS
 from misalign.plant.humans import HUMANS
 from misalign.plant._system import models_directory
@@ -13,6 +15,7 @@ from misalign.plant._system import models_directory
 REPO = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_wheel_carries_models_and_studies(tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
                     str(tmp_path), str(REPO)], check=True, capture_output=True, timeout=300)

@@ -305,6 +305,7 @@ def opensim_text(rows, in_degrees, labels=("time", "flexion", "deviation")):
     return header + "\t".join(labels) + "\n" + "".join("\t".join(r) + "\n" for r in rows)
 
 
+@pytest.mark.slow
 def test_an_opensim_mot_in_degrees_and_in_radians_gives_the_same_study(tmp_path):
     rows = motion_rows(0.0, 4.0)
     degrees_path = tmp_path / "ik_deg.mot"
@@ -577,6 +578,7 @@ def test_tables_written_in_blocks_are_one_writers_bytes_and_read_back(monkeypatc
                                       columns[name])
 
 
+@pytest.mark.slow
 def test_the_dynamic_level_restarts_at_each_segment(tmp_path):
     rows = motion_rows(0.0, 1.5) + motion_rows(3.0, 4.5, phase=2.0)
     path = write_rows(tmp_path / "rec.csv", ["time_s", "rud_deg", "fe_deg"], rows)
@@ -635,6 +637,7 @@ def imu_recording(path: Path, seed=0):
     return write_rows(path, ["Time", "Roll", "Pitch", "Yaw"], rows)
 
 
+@pytest.mark.slow
 def test_an_imu_recording_runs_with_flags(tmp_path):
     path = imu_recording(tmp_path / "imu.csv")
     out = tmp_path / "out"

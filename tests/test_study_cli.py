@@ -128,6 +128,7 @@ def test_summary_json_is_strict_and_records_the_run(default_run):
     assert record["duration_s"] == pytest.approx(40.0, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_same_input_same_output_bit_for_bit(default_run, tmp_path):
     _, _, _, out = default_run
     again = tmp_path / "again"
@@ -179,6 +180,7 @@ def test_human_led_quasi_static_run(short_csv, tmp_path):
     assert record["metrics"]["exo_fe_error_peak_deg"] > 0.0
 
 
+@pytest.mark.slow
 def test_strapped_mount_shares_the_misalignment_in_series(short_csv, tmp_path):
     """Robot-led, the rigid base puts all of the misalignment into the hand strap; on
     the forearm strap the two straps are springs in series and the hand strap takes less."""
@@ -202,6 +204,7 @@ def test_strapped_mount_shares_the_misalignment_in_series(short_csv, tmp_path):
     assert peaks["strapped"]["forearm_disp_peak_mm"] > 0.5   # the base slides (~2 mm)
 
 
+@pytest.mark.slow
 def test_dynamic_level_agrees_with_quasi_static_on_a_slow_motion(tmp_path):
     """The one dynamic-level CLI test: robot-led fixed axis on a slow 2-cycle trial."""
     trial = write_protocol_csv(tmp_path / "slow.csv", duration_s=4.0, cycles=1)
@@ -258,6 +261,7 @@ def test_shipped_config_is_the_defaults():
     assert dataclasses.replace(loaded, design_parameters={}) == StudySettings()
 
 
+@pytest.mark.slow
 def test_shipped_config_runs_like_no_config(short_csv, tmp_path):
     plain, configured = tmp_path / "plain", tmp_path / "configured"
     assert invoke(["--design", "fixed_axis", "--trajectory", short_csv, "--out", plain]) == 0
@@ -421,6 +425,7 @@ def test_the_pole_message_names_a_flag_the_study_has(tmp_path):
     assert status == 2 and "allow_pole" not in stderr and "--outside-domain" in stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signal_name,status", [("SIGTERM", 143), ("SIGINT", 130)])
 def test_a_killed_study_leaves_no_staging_directory(signal_name, status, tmp_path):
     """SIGTERM or Ctrl-C midway: one line, its exit status, no traceback, and neither the

@@ -59,6 +59,7 @@ def one_worker(tmp_path_factory):
     return directory, study, directory / "out", stdout, stderr
 
 
+@pytest.mark.slow
 def test_a_study_expands_to_the_grid_with_units_seeds_and_versions(one_worker):
     _, _, out, stdout, stderr = one_worker
     rows = table_rows(out)
@@ -92,6 +93,7 @@ def test_a_study_expands_to_the_grid_with_units_seeds_and_versions(one_worker):
     assert run["computed"] == 24 and run["reused_from_journal"] == 0
 
 
+@pytest.mark.slow
 def test_swept_stiffness_reaches_the_case(one_worker):
     """Robot-led on a rigid mount the strap's stretch is the cuff offset whatever its
     stiffness, so an isotropic strap twice as stiff pushes exactly twice as hard (to
@@ -107,6 +109,7 @@ def test_swept_stiffness_reaches_the_case(one_worker):
     assert len({r["d2_offset_mm"] for r in rows}) == 3
 
 
+@pytest.mark.slow
 def test_two_workers_give_the_same_table_bit_for_bit(one_worker, tmp_path):
     directory, study, out_one, _, _ = one_worker
     status, _, stderr = run_study_command(["--study", study, "--workers", 2,
@@ -169,6 +172,7 @@ def loopback_cluster(tmp_path):
                 process.kill()
 
 
+@pytest.mark.slow
 def test_a_loopback_scheduler_with_two_workers_gives_the_same_table(one_worker,
                                                                    loopback_cluster, tmp_path):
     _, study, out_one, _, _ = one_worker
@@ -196,6 +200,7 @@ subjects = 8
 """
 
 
+@pytest.mark.slow
 def test_a_killed_study_resumes_without_redoing_finished_cases(tmp_path):
     """SIGTERM once the first batches are journaled; the rerun computes only the rest
     and writes the table an uninterrupted run writes."""
@@ -230,6 +235,7 @@ def test_a_killed_study_resumes_without_redoing_finished_cases(tmp_path):
     assert (out / "cases.csv").read_bytes() == (tmp_path / "whole" / "cases.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_another_study_in_the_same_directory_is_refused(one_worker):
     directory, _, out, _, _ = one_worker
     other = write_study(directory, SMALL.replace("seed = 7", "seed = 9"), "other.toml")
@@ -290,6 +296,7 @@ def test_flags_that_do_not_go_with_a_study_file(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_one_line(tmp_path, monkeypatch):
     import misalign.batch._distributed
     monkeypatch.setattr(misalign.batch._distributed, "CONNECT_TIMEOUT_S", 2)
@@ -366,6 +373,7 @@ def optimised(tmp_path_factory):
     return directory / "out", json.loads((directory / "out" / "optimisation.json").read_text())
 
 
+@pytest.mark.slow
 def test_a_rerun_finds_every_optimiser_case_in_the_journal(optimised):
     """The optimisers' cases are named by their content, so a rerun (here on one worker
     instead of two) asks the same questions, finds every answer in the journal and
@@ -381,6 +389,7 @@ def test_a_rerun_finds_every_optimiser_case_in_the_journal(optimised):
     assert all((out / name).read_bytes() == data for name, data in before.items())
 
 
+@pytest.mark.slow
 def test_the_centre_optimum_beats_every_grid_centre_and_the_aligned_one(optimised):
     out, results = optimised
     centre = next(r for r in results if r["kind"] == "centre")
@@ -393,6 +402,7 @@ def test_the_centre_optimum_beats_every_grid_centre_and_the_aligned_one(optimise
     assert centre["cases"] == 6 * centre["evaluations"]
 
 
+@pytest.mark.slow
 def test_the_slider_stops_helping_where_its_benefit_vanishes(optimised):
     _, results = optimised
     friction = next(r for r in results if r["kind"] == "slider_friction")
@@ -408,6 +418,7 @@ def test_the_slider_stops_helping_where_its_benefit_vanishes(optimised):
                for f, b in grid if f < friction["half_benefit_friction_n"] - 0.05)
 
 
+@pytest.mark.slow
 def test_the_stiffest_comfortable_strap_and_the_monotonicity(optimised):
     """The loads grow with stiffness (checked on the grid); the answer is the stiffest
     strap that passes: just below it passes, just above it fails (to the tolerance)."""
@@ -424,6 +435,7 @@ def test_the_stiffest_comfortable_strap_and_the_monotonicity(optimised):
     assert "<img" in report and "http" not in report.split("<body>")[1].split("<h2>Study")[0]
 
 
+@pytest.mark.slow
 def test_recordings_run_for_every_subject(tmp_path):
     """Recordings (a glob, relative to the study file) run for every subject with the
     subject's a4 and offset; the protocol generator can be switched off."""
@@ -452,6 +464,7 @@ def test_recordings_run_for_every_subject(tmp_path):
     assert len(set(forces.values())) == len(forces)
 
 
+@pytest.mark.slow
 def test_a_recording_split_at_a_gap_runs_segment_by_segment_like_a_single_study(tmp_path):
     """A recording with a 1 s gap is split in two segments (misalign.levels._segments); a
     subject with no offset and the base a4 gets exactly the single study's metrics
@@ -540,6 +553,7 @@ def _cells(kind):
     return st.one_of(st.none(), values)
 
 
+@pytest.mark.slow
 def test_the_case_tables_columns_are_pyarrows_own_arrays():
     """The tidy table's columns are built from buffers (pyarrow.array() on Python values
     imports pandas): for every column type, nulls anywhere, the same table as

@@ -192,6 +192,7 @@ def test_rud_centre_is_the_row_midpoint_and_swings_ulnarly():
         model.centre_path(0.0, 0.0, motion="pronation")
 
 
+@pytest.mark.slow
 @given(st.floats(r(wrist.RUD_RANGE_DEG[0]), r(wrist.RUD_RANGE_DEG[1])),
        st.floats(r(wrist.FE_RANGE_DEG[0]), r(wrist.FE_RANGE_DEG[1])),
        st.floats(-1e-3, 1e-3), st.floats(-1e-3, 1e-3), st.sampled_from(["fe", "rud"]))

@@ -219,6 +219,7 @@ def test_a_two_row_wrist_is_drawn_from_its_own_plant():
         viewer.close()
 
 
+@pytest.mark.slow
 def test_every_design_is_drawn_from_its_plant_positions(comparison, runs_all):
     """The drawn plant (with a SceneGraph) has the engine's position layout: the cuffs
     land where the engine's plant puts them, for every design, mount and sample."""
@@ -233,6 +234,7 @@ def test_every_design_is_drawn_from_its_plant_positions(comparison, runs_all):
                 assert drawn.IsNearlyEqualTo(expected, 1e-12), (run.design.name, name, i)
 
 
+@pytest.mark.slow
 def test_force_arrows_are_the_loads_in_the_world(runs_all, comparison):
     for scene, run in zip(comparison.scenes, runs_all):
         i = 200
@@ -252,6 +254,7 @@ def test_force_arrows_are_the_loads_in_the_world(runs_all, comparison):
         assert scene.forearm_label.text.startswith(expected + " ")
 
 
+@pytest.mark.slow
 def test_designs_side_by_side_are_labelled_copies_of_one_wrist(comparison, runs_all):
     scenes = comparison.scenes
     assert len(scenes) == len(DESIGNS)
@@ -274,6 +277,7 @@ def test_designs_side_by_side_are_labelled_copies_of_one_wrist(comparison, runs_
         assert (f"({run.level})" in scene.label.text) == (run.level != "kinematic")
 
 
+@pytest.mark.slow
 def test_live_page_renders_human_and_exo(live):
     viewer, client = live
     viewer.set_time(2.0)
@@ -282,6 +286,7 @@ def test_live_page_renders_human_and_exo(live):
     assert blue > PRESENT, f"no exo-blue pixels ({blue})"
 
 
+@pytest.mark.slow
 def test_hiding_the_exo_changes_the_pixels(live):
     viewer, client = live
     viewer.set_time(2.0)
@@ -295,6 +300,7 @@ def test_hiding_the_exo_changes_the_pixels(live):
     assert np.abs(hidden.astype(int) - shown).mean() > 1.0
 
 
+@pytest.mark.slow
 def test_moving_the_time_slider_changes_the_pixels(live):
     viewer, client = live
     viewer._time_slider.value = 0.0          # what a user's drag does, server side
@@ -305,6 +311,7 @@ def test_moving_the_time_slider_changes_the_pixels(live):
     assert np.abs(after.astype(int) - before).mean() > 1.0
 
 
+@pytest.mark.slow
 def test_recompute_with_stiffer_straps_redraws(live):
     import dataclasses
     viewer, _ = live
@@ -322,6 +329,7 @@ def test_recompute_with_stiffer_straps_redraws(live):
         viewer.recompute(settings)
 
 
+@pytest.mark.slow
 def test_design_menu_lists_every_registered_design_and_switching_reruns(run):
     from misalign.plant._system import system_for
     passive = next(name for name, design in DESIGNS.items() if system_for(
@@ -346,6 +354,7 @@ def test_design_menu_lists_every_registered_design_and_switching_reruns(run):
         viewer.close()
 
 
+@pytest.mark.slow
 def test_all_designs_png_through_the_study_command(chromium, tmp_path):
     """python -m misalign.study --design all --png: show_runs with several runs draws
     one exo per design, stacked up the view, in a non-blank frame."""
@@ -360,6 +369,7 @@ def test_all_designs_png_through_the_study_command(chromium, tmp_path):
     assert exo_bands(image) == len(DESIGNS)
 
 
+@pytest.mark.slow
 def test_all_designs_html_is_written(tmp_path):
     out = tmp_path / "all.html"
     assert main(["--design", "all", "--html", str(out), "--fps", "2"]) == 0
@@ -368,6 +378,7 @@ def test_all_designs_html_is_written(tmp_path):
     assert not list(tmp_path.glob(".*partial*"))
 
 
+@pytest.mark.slow
 def test_show_runs_writes_the_default_recording_into_out_dir(runs_all, tmp_path):
     written = show_runs(runs_all[:2], record=True, out_dir=tmp_path, report=lambda _: None,
                         fps=2)
@@ -393,6 +404,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_layers_command_over_library():
     """view.py is a command over the library; the library imports no command layer."""
     code = ("import sys, misalign.viewer._viewer; bad = {'misalign.cli._common', 'misalign.view', "
@@ -401,6 +413,7 @@ def test_layers_command_over_library():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+@pytest.mark.slow
 def test_self_contained_html_renders_from_disk(chromium, run, tmp_path):
     with Viewer(run=run, gui=False) as viewer:
         page = viewer.record_html(fps=10, start_s=1.5, end_s=2.5)
@@ -415,6 +428,7 @@ def test_self_contained_html_renders_from_disk(chromium, run, tmp_path):
     assert "Embedded data loaded" in log[0]
 
 
+@pytest.mark.slow
 def test_png_cli_writes_a_frame_with_both_chains(chromium, tmp_path):
     out = tmp_path / "frame.png"
     assert main(["--design", "fixed_axis", "--png", str(out), "--time", "2.0"]) == 0
@@ -424,6 +438,7 @@ def test_png_cli_writes_a_frame_with_both_chains(chromium, tmp_path):
     assert skin > PRESENT and blue > PRESENT, (skin, blue)
 
 
+@pytest.mark.slow
 def test_recording_plays_in_viser_static_viewer(chromium, run, tmp_path):
     import viser
     with Viewer(run=run, gui=False) as viewer:
@@ -469,6 +484,7 @@ def test_close_frees_the_port(run):
     assert port_is_free(port), f"port {port} still bound after close()"
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_the_server_and_frees_the_port():
     process = subprocess.Popen(
         [sys.executable, "-m", "misalign.view", "--design", "fixed_axis", "--port", "0"],
@@ -502,6 +518,7 @@ def test_an_unbindable_host_is_refused_at_once(capsys):
     assert err.count("error:") == 1 and "999.1.1.1" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_an_offscreen_render_prints_nothing_but_its_result(tmp_path, capfd):
     """No viser banner, no websockets traceback: one 'wrote' line (and the study's
     notes on stderr)."""
