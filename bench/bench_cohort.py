@@ -102,7 +102,7 @@ def main(argv=None):
             cycles=max(1, round(arguments.duration_s / 4.0)), rate_hz=arguments.rate_hz))
         study = load_study_file(study_path)
         walls, cases_walls = {}, {}
-        for repeat in range(arguments.repeats):
+        for _repeat in range(arguments.repeats):
             one, two = plain_process_capacity(study_path)
             print(f"plain processes, no Dask (200 passive_slider cases): 1 process "
                   f"{one:.2f} s, 2 processes (each half) {two:.2f} s: this machine gives two "

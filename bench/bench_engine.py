@@ -21,14 +21,14 @@ import time
 import numpy as np
 
 from misalign.levels import _oracle as oracle
-from misalign.levels._pipeline import prepare_case
-from misalign.plant.designs import DESIGNS
+from misalign.levels._dynamic import simulate
 from misalign.levels._kinematic import evaluate_kinematic
+from misalign.levels._pipeline import prepare_case
 from misalign.levels._quasistatic import solve_quasi_static
 from misalign.levels._readout import read_loads
+from misalign.plant.designs import DESIGNS
 from misalign.runs._runner import load_study_trajectory, prepare_motion
 from misalign.settings._study import StudySettings
-from misalign.levels._dynamic import simulate
 
 
 def best_of(function, repeats=3):
@@ -97,7 +97,7 @@ def main():
     for name in ("fixed_axis_tuned", "active_d2"):
         other = case_for(name, long_motion, d2_model, centre_mm)
         read_loads(other, evaluate_kinematic(other))
-        rate = arguments.samples / best_of(lambda: read_loads(other, evaluate_kinematic(other)),
+        rate = arguments.samples / best_of(lambda other=other: read_loads(other, evaluate_kinematic(other)),
                                            5)
         report(f"kinematic level + readout, {name}", rate, "samples/s", baseline=drake_rate,
                baseline_name="Drake per-sample")
@@ -117,7 +117,7 @@ def main():
             if not qs_case.system.has_passive_dofs:
                 continue
             solve_quasi_static(qs_case)  # compile
-            rate = qs_motion.samples / best_of(lambda: solve_quasi_static(qs_case), 2)
+            rate = qs_motion.samples / best_of(lambda qs_case=qs_case: solve_quasi_static(qs_case), 2)
             target = 1e5 if (name, mode) == ("fixed_axis", "human-led") else None
             report(f"quasi-static {mode}, {name}", rate, "samples/s", target=target,
                    baseline=drake_rate, baseline_name="Drake per-sample")
@@ -132,7 +132,7 @@ def main():
     for mode in ("robot-led", "human-led"):
         dynamic_case = case_for("fixed_axis", motion, d2_model, centre_mm, mode=mode,
                                 level="dynamic")
-        seconds = best_of(lambda: simulate(dynamic_case), 1)
+        seconds = best_of(lambda dynamic_case=dynamic_case: simulate(dynamic_case), 1)
         duration = float(motion.time_s[-1] - motion.time_s[0])
         # No target: the damping-aware step limit halved the step issue 3 measured at.
         report(f"dynamic {mode}, 40 s trial", duration / seconds, "x real time")

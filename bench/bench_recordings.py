@@ -38,6 +38,7 @@ def write_long_recording(path: Path):
     """The protocol's motion repeated for an hour at 200 Hz, angles to a microdegree."""
     import pyarrow
     import pyarrow.csv
+
     from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
     time_s, rud_deg, fe_deg = protocol_trajectory(ProtocolSettings(
         duration_s=DURATION_S, cycles=int(DURATION_S / 4), sample_rate_hz=RATE_HZ))
@@ -67,11 +68,12 @@ def best_wall_s(commands, repeats):
 def stages(path: Path, out: Path):
     """Seconds of each stage of the long study, in one process (imports excluded)."""
     import dataclasses
+
+    from misalign.levels._segments import recording_columns
     from misalign.plant.designs import design_by_name
     from misalign.runs._report import timeseries_columns, write_csv, write_parquet
-    from misalign.runs._strap_plot import plot_strap_loads
     from misalign.runs._runner import load_study_trajectory, run_case
-    from misalign.levels._segments import recording_columns
+    from misalign.runs._strap_plot import plot_strap_loads
     from misalign.settings._study import StudySettings
     settings = dataclasses.replace(StudySettings(), trajectory=str(path))
     run_case(settings, design_by_name("fixed_axis"),

@@ -94,7 +94,7 @@ def main():
         with tempfile.TemporaryDirectory() as directory:
             for name in ("fixed_axis", "all"):
                 out = Path(directory) / f"{name}.png"
-                png_s = seconds(lambda: view_main(["--design", name, "--png", str(out),
+                png_s = seconds(lambda name=name, out=out: view_main(["--design", name, "--png", str(out),
                                                    "--time", "2.0"]))
                 print(f"offscreen PNG, --design {name}, end to end: {png_s:6.2f} s  "
                       f"(the study alone {study_s[name]:.2f} s, "

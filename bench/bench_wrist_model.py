@@ -20,8 +20,8 @@ import time
 
 import numpy as np
 
-from misalign.wrist import _chain as wrist
 from misalign.d2 import default_d2_model
+from misalign.wrist import _chain as wrist
 
 SAMPLES = 1_000_000
 LOOP_SAMPLES = 20_000
@@ -42,8 +42,12 @@ def best_time(function, repeats=5):
 def build_drake_chain(a4_mm):
     from pydrake.math import RigidTransform, RotationMatrix
     from pydrake.multibody.plant import MultibodyPlant
-    from pydrake.multibody.tree import (FixedOffsetFrame, PrismaticJoint, RevoluteJoint,
-                                        SpatialInertia)
+    from pydrake.multibody.tree import (
+        FixedOffsetFrame,
+        PrismaticJoint,
+        RevoluteJoint,
+        SpatialInertia,
+    )
 
     plant = MultibodyPlant(0.0)
     inertia = SpatialInertia.SolidSphereWithMass(0.1, 0.01)

@@ -1,4 +1,5 @@
-"""Strap displacement and forces of wrist-exoskeleton designs along a recorded wrist motion: ``python -m misalign.study --help``.
+"""Strap displacement and forces of wrist-exoskeleton designs along a recorded wrist
+motion: ``python -m misalign.study --help``.
 
 The command's body is ``misalign.cli._study``; this module is its stable name."""
 

@@ -7,9 +7,9 @@ import pytest
 
 from misalign.levels._pipeline import prepare_case
 from misalign.plant.designs import design_by_name
+from misalign.settings._study import StudySettings
 from misalign.trajectory.motion import wrist_motion
 from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
-from misalign.settings._study import StudySettings
 
 
 def linear_d2(rud_rad, fe_rad):

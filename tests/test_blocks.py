@@ -4,7 +4,8 @@ which the study builds with it."""
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from misalign.util import _blocks as blocks
 from misalign.util._blocks import in_blocks

@@ -5,10 +5,10 @@ what a study relies on, not Dask's internals."""
 
 import os
 import pickle
-import tomllib
 from pathlib import Path
 
 import pytest
+import tomllib
 
 from misalign.batch import _case_run as case_run
 from misalign.batch._distributed import CLUSTER_CONFIG, Cluster
@@ -105,8 +105,8 @@ def _rows(context, cases):
 def test_the_workers_d2_models_carry_their_domain_and_give_the_same_rows():
     from misalign.batch._cases import grid_cases
     from misalign.batch._cohort_study import study_context, with_d2_models
-    from misalign.d2.domain import D2Domain
     from misalign.batch._study_file import parse_study
+    from misalign.d2.domain import D2Domain
     study = parse_study(tomllib.loads(STUDY), Path("cluster.toml"))
     plain = study_context(study, {})
     # As a worker receives it: pickled, the domain computed in this process.

@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 
 from misalign import d2
-
-from misalign.trajectory import cohort
 from misalign.d2.models import PolynomialD2
+from misalign.trajectory import cohort
 
 ROTATION_NOISE = cohort.CohortSettings().rotation_noise_per_entry
 POSITION_NOISE_PER_AXIS_MM = cohort.CohortSettings().position_noise_rms_mm / np.sqrt(3)

@@ -13,15 +13,19 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from conftest import run_study_command as run_captured
 
 from misalign.levels._metrics import STRAPS, comfort_flag, study_metrics
 from misalign.levels._readout import Loads, StrapLoads
 from misalign.runs._runner import run_study
-from misalign.settings._study import (ComfortSettings, SettingsError, StudySettings, load_settings,
-                               validate)
+from misalign.settings._study import (
+    ComfortSettings,
+    SettingsError,
+    StudySettings,
+    load_settings,
+    validate,
+)
 from misalign.study import main
-
-from conftest import run_study_command as run_captured
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -13,11 +13,10 @@ import re
 from pathlib import Path
 
 import pytest
-
-from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
-from misalign.runs._report import OUTPUT_MARKER
-
 from conftest import run_study_command as run_captured
+
+from misalign.runs._report import OUTPUT_MARKER
+from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
 
 ALL_DESIGNS = ("fixed_axis", "fixed_axis_tuned", "passive_slider", "floating_cuff",
                "active_d2")

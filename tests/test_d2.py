@@ -6,12 +6,21 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import least_squares
 
 from misalign import d2
-from misalign.d2 import (ConstantD2, D2PoleError, RationalD2, TwoRowD2, d2_model_by_name,
-                         d2_model_from_dict, goodness_of_fit, validate_per_subject)
+from misalign.d2 import (
+    ConstantD2,
+    D2PoleError,
+    RationalD2,
+    TwoRowD2,
+    d2_model_by_name,
+    d2_model_from_dict,
+    goodness_of_fit,
+    validate_per_subject,
+)
 
 r = np.radians
 # The paper prints coefficients to 2 decimals; our regression values are computed from

@@ -10,9 +10,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from misalign import d2
-from misalign.d2 import (PLAUSIBLE_D2_MM, ConstantD2, D2DomainError, D2Domain,
-                         D2ImplausibleError, RationalD2, TwoRowD2, d2_model_from_dict,
-                         evaluate_d2, model_domain, sensitivity)
+from misalign.d2 import (
+    PLAUSIBLE_D2_MM,
+    ConstantD2,
+    D2Domain,
+    D2DomainError,
+    D2ImplausibleError,
+    RationalD2,
+    TwoRowD2,
+    d2_model_from_dict,
+    evaluate_d2,
+    model_domain,
+    sensitivity,
+)
 from misalign.trajectory import load_trajectory
 
 TRIAL = Path(__file__).resolve().parents[1] / "studies" / "protocol_trial.csv"

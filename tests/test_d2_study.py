@@ -6,10 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from conftest import run_study_command as run
 
 from misalign.trajectory import default_trajectory_path, load_trajectory
-
-from conftest import run_study_command as run
 
 
 @pytest.fixture(scope="module")

@@ -5,17 +5,16 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import linear_d2, make_case, short_motion
 
 from misalign.d2 import ConstantD2, d2_model_by_name
-from misalign.plant.designs import DESIGNS
 from misalign.levels._kinematic import evaluate_kinematic
-from misalign.levels._pipeline import tuning_objective
 from misalign.levels._metrics import study_metrics
+from misalign.levels._pipeline import tuning_objective
 from misalign.levels._quasistatic import solve_quasi_static
 from misalign.levels._readout import read_loads
+from misalign.plant.designs import DESIGNS
 from misalign.settings._study import StudySettings
-
-from conftest import linear_d2, make_case, short_motion
 
 NO_GRAVITY = (0.0, 0.0, 0.0)
 

@@ -78,7 +78,7 @@ def link_problems(page: Path) -> list[str]:
     """Every relative link of the page that names no file, or no heading in it."""
     _, prose = _blocks(page.read_text(encoding="utf-8"))
     problems = []
-    for number, line in enumerate(prose, 1):
+    for _number, line in enumerate(prose, 1):
         for target in LINK.findall(INLINE_CODE.sub("", line)):
             if re.match(r"^[a-z][a-z0-9+.-]*:", target):
                 continue

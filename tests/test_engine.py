@@ -11,22 +11,22 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings as hypothesis_settings, strategies as st
+from conftest import linear_d2, make_case, short_motion
+from hypothesis import given
+from hypothesis import settings as hypothesis_settings
+from hypothesis import strategies as st
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from misalign.levels import _oracle as oracle
-from misalign.levels._case import EvaluationError
 from misalign.d2 import ConstantD2
-from misalign.plant.designs import DESIGNS
-from misalign.plant.humans import HUMANS
-from misalign.levels._case import LevelError
+from misalign.levels import _oracle as oracle
+from misalign.levels._case import EvaluationError, LevelError
+from misalign.levels._dynamic import choose_time_step, simulate, stability_limit
 from misalign.levels._kinematic import evaluate_kinematic
 from misalign.levels._quasistatic import solve_quasi_static
 from misalign.levels._readout import read_loads
-from misalign.levels._dynamic import choose_time_step, simulate, stability_limit
+from misalign.plant.designs import DESIGNS
+from misalign.plant.humans import HUMANS
 from misalign.plant.tree._tree import bushing_readout, generalized_forces
-
-from conftest import linear_d2, make_case, short_motion
 
 # (mode, mount override): the four plant shapes a design can take.
 SHAPES = [("robot-led", None), ("human-led", None), ("robot-led", "strapped"),

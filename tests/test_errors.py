@@ -59,8 +59,8 @@ def test_an_input_error_stays_one_line_and_exit_2(monkeypatch, tmp_path):
 def test_every_library_error_class_is_an_input_error():
     """The errors the library raises for bad input all derive from InputError, so the
     commands need no list of them that could fall behind."""
-    from misalign.d2 import D2DomainError, D2FitError, D2ImplausibleError, D2PoleError
     from misalign.batch._optimise import OptimisationError
+    from misalign.d2 import D2DomainError, D2FitError, D2ImplausibleError, D2PoleError
     from misalign.levels._case import LevelError
     from misalign.runs._recording import StudyError
     from misalign.runs._report import OutputError

@@ -2,8 +2,8 @@
 as the others: a study's numbers must not depend on how long its trial is."""
 
 import numpy as np
-
 from conftest import make_case
+
 from misalign.plant.tree import _kernels, _kinematics
 from misalign.plant.tree._tree import evaluate_states
 

@@ -9,13 +9,14 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings as hypothesis_settings, strategies as st
+from conftest import run_command, run_study_command
+from hypothesis import HealthCheck, given
+from hypothesis import settings as hypothesis_settings
+from hypothesis import strategies as st
 
 from misalign.plant.designs import DESIGNS
-from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
 from misalign.settings._study import StudySettings
-
-from conftest import run_command, run_study_command
+from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
 
 
 def _numeric_flags():

@@ -12,20 +12,19 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import linear_d2, make_case, run_study_command, short_motion
 
-from misalign.levels import _oracle as oracle
-from misalign.levels._pipeline import prepare_case
 from misalign.d2 import ConstantD2, TwoRowD2
-from misalign.plant.designs import DESIGNS, design_by_name
-from misalign.plant.humans import HUMANS
+from misalign.levels import _oracle as oracle
 from misalign.levels._kinematic import evaluate_kinematic
-from misalign.trajectory.motion import wrist_motion
+from misalign.levels._pipeline import prepare_case
 from misalign.levels._quasistatic import solve_quasi_static
 from misalign.levels._readout import read_loads
-from misalign.settings._study import StudySettings
+from misalign.plant.designs import DESIGNS, design_by_name
+from misalign.plant.humans import HUMANS
 from misalign.plant.tree._tree import generalized_forces, kinematic_tree
-
-from conftest import linear_d2, make_case, run_study_command, short_motion
+from misalign.settings._study import StudySettings
+from misalign.trajectory.motion import wrist_motion
 
 NO_GRAVITY = (0.0, 0.0, 0.0)
 

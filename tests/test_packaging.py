@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from misalign.plant._system import models_directory
 from misalign.plant.designs import DESIGNS
 from misalign.plant.humans import HUMANS
-from misalign.plant._system import models_directory
 
 REPO = Path(__file__).resolve().parents[1]
 

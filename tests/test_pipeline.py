@@ -8,6 +8,7 @@ import pickle
 
 import numpy as np
 import pytest
+from conftest import make_case
 
 from misalign.batch._case_run import CaseCaches
 from misalign.levels import CaseResult, EvaluationError, evaluate_case
@@ -15,8 +16,6 @@ from misalign.levels._evaluate import evaluate
 from misalign.levels._metrics import study_metrics
 from misalign.levels._readout import read_loads
 from misalign.levels._segments import evaluate_by_segment
-
-from conftest import make_case
 
 
 @pytest.fixture

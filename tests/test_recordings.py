@@ -9,15 +9,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_study_command
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from misalign.trajectory import (Trajectory, TrajectoryError, load_trajectory,
-                                 write_trajectory_mot)
-from misalign.trajectory.reading import (CarefulColumns, _read_rows, _recorded_series,
-                                         _validated_mapping, read_recording)
-
-from conftest import run_study_command
+from misalign.trajectory import Trajectory, TrajectoryError, load_trajectory, write_trajectory_mot
+from misalign.trajectory.reading import (
+    CarefulColumns,
+    _read_rows,
+    _recorded_series,
+    _validated_mapping,
+    read_recording,
+)
 
 FILE_EXAMPLES = settings(max_examples=40, deadline=None,
                          suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -12,15 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_study_command as run_captured
 
-from misalign.plant.designs import DESIGNS
-from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
-from misalign.runs._report import OUTPUT_MARKER
 from misalign.plant._settings import load_settings
+from misalign.plant.designs import DESIGNS
+from misalign.runs._report import OUTPUT_MARKER
 from misalign.settings._study import StudySettings
 from misalign.study import main
-
-from conftest import run_study_command as run_captured
+from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
 
 REPO = Path(__file__).resolve().parents[1]
 PROG = "python -m misalign.study"

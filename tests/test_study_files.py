@@ -6,7 +6,6 @@ properties tested (bytes, ids, resume, monotonicity) do not depend on the size."
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -15,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import run_study_command
 
 REPO = Path(__file__).resolve().parents[1]
@@ -120,9 +118,10 @@ def test_two_workers_give_the_same_table_bit_for_bit(one_worker, tmp_path):
 
 
 def test_subjects_come_from_the_seed_not_the_cohort_size_or_scheduling():
+    import tomllib
+
     from misalign.batch._cases import cohort
     from misalign.batch._study_file import parse_study
-    import tomllib
 
     def subjects(text):
         return cohort(parse_study(tomllib.loads(text), Path("x.toml")))
@@ -439,8 +438,8 @@ def test_the_stiffest_comfortable_strap_and_the_monotonicity(optimised):
 def test_recordings_run_for_every_subject(tmp_path):
     """Recordings (a glob, relative to the study file) run for every subject with the
     subject's a4 and offset; the protocol generator can be switched off."""
-    from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
     from misalign.trajectory import Trajectory, write_trajectory_csv
+    from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
     (tmp_path / "recordings").mkdir()
     for number, rud_drift_deg in enumerate((0.5, 2.0)):
         time_s, rud_deg, fe_deg = protocol_trajectory(ProtocolSettings(
@@ -470,6 +469,7 @@ def test_a_recording_split_at_a_gap_runs_segment_by_segment_like_a_single_study(
     subject with no offset and the base a4 gets exactly the single study's metrics
     (1e-12 relative: the same computation, only reached through another path)."""
     import dataclasses
+
     from misalign.plant.designs import design_by_name
     from misalign.runs._runner import load_study_trajectory, run_case
     from misalign.settings._study import StudySettings
@@ -515,6 +515,7 @@ def test_batches_cover_every_case_once_and_keep_small_groups_whole():
     per batch, a subject's group (design x models x trajectory x subject) not split when
     it fits, and fixed_axis_tuned's batches (a centre search each) submitted first."""
     import tomllib
+
     from misalign.batch._cases import batches, grid_cases, group_key
     from misalign.batch._study_file import parse_study
     study = parse_study(tomllib.loads(SMALL), Path("x.toml"))
@@ -558,9 +559,9 @@ def test_the_case_tables_columns_are_pyarrows_own_arrays():
     """The tidy table's columns are built from buffers (pyarrow.array() on Python values
     imports pandas): for every column type, nulls anywhere, the same table as
     pyarrow.array() builds, and so the same Parquet."""
-    from hypothesis import given, settings, strategies as st
-
     import pyarrow as pa
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
 
     from misalign.batch._case_table import _column_type, arrow_table
 

@@ -12,7 +12,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from misalign.wrist import _chain as wrist
 from misalign.trajectory import (
     FE_ENVELOPE_DEG,
     RUD_ENVELOPE_DEG,
@@ -26,6 +25,7 @@ from misalign.trajectory import (
     write_default_trajectory,
     write_trajectory_csv,
 )
+from misalign.wrist import _chain as wrist
 
 # Hypothesis examples each write and read a small file; 40 keeps the module under ~20 s.
 FILE_EXAMPLES = settings(max_examples=40, deadline=None,

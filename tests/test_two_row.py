@@ -5,19 +5,18 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
-from misalign.trajectory import protocol
-
-from misalign.wrist import _chain as wrist
 from misalign.d2 import TwoRowD2, d2_model_by_name, d2_model_from_dict
-from misalign.trajectory import default_trajectory_path, load_trajectory
+from misalign.trajectory import default_trajectory_path, load_trajectory, protocol
+from misalign.wrist import _chain as wrist
 
 r = np.radians
 # Defaults of the geometry (mm): radiocarpal centre, row spacing (distal), midcarpal
 # volar offset, effective centre; see misalign/d2/two_row.py for their sources.
-C1, S, O, C_EFF = 8.0, 20.0, 1.0, 18.0
+C1, S, O, C_EFF = 8.0, 20.0, 1.0, 18.0  # noqa: E741  (the paper-style names of the geometry)
 # Closed forms below are the same arithmetic as the code in another order: 1e-9 mm is
 # round-off (values ~200 mm, ~1e-16 relative), far below any geometric effect (>1e-3).
 EXACT_MM = 1e-9

@@ -36,13 +36,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from misalign.viewer import _browser as browser
 from misalign.plant.designs import DESIGNS
 from misalign.runs._runner import run_study
 from misalign.settings._study import StudySettings
 from misalign.view import main
-from misalign.viewer._viewer import (FORCE_SCALE_M_PER_N, ViewError, Viewer, check_host,
-                             port_is_free, show_runs)
+from misalign.viewer import _browser as browser
+from misalign.viewer._viewer import (
+    FORCE_SCALE_M_PER_N,
+    Viewer,
+    ViewError,
+    check_host,
+    port_is_free,
+    show_runs,
+)
 
 PRESENT = 300
 RENDER = (400, 640)

@@ -12,9 +12,10 @@ subject's offset. ``active_d2``'s estimator is the base model (unless its
 ``fixed_axis_tuned`` searches its centre once per subject (at the study's base
 settings, the swept values left out: a designer fits the centre to the user once) and
 reuses it across the swept values. Plants are cached per process
-(``misalign.plant._system.system_for``), and so are the base d2 models; the subjects' motions
-and the tuned centres are cached in the study context's ``CaseCaches``: a worker builds one plant per design and writes each case's
-parameters into a fresh context. All of it is deterministic, so a row does not depend
+(``misalign.plant._system.system_for``), and so are the base d2 models; the subjects'
+motions and the tuned centres are cached in the study context's ``CaseCaches``: a
+worker builds one plant per design and writes each case's parameters into a fresh
+context. All of it is deterministic, so a row does not depend
 on the worker or the batch it ran in.
 
 Numerical trouble in a case (a solve that does not converge, a non-finite result, a d2
@@ -112,8 +113,8 @@ def subject_trajectory(context: StudyContext, case: CaseSpec):
     """The subject's motion source: a protocol trial with its RUD drift, or a recording."""
     if case.trajectory != PROTOCOL:
         return context.recordings[case.trajectory]
-    from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
     from misalign.trajectory import Trajectory
+    from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
     spec = context.trajectories
     time_s, rud_deg, fe_deg = protocol_trajectory(ProtocolSettings(
         duration_s=spec.duration_s, cycles=spec.cycles, sample_rate_hz=spec.sample_rate_hz,
@@ -131,8 +132,8 @@ def subject_motion(context: StudyContext, case: CaseSpec):
     base = context.d2_models.get(case.d2_model) or base_d2_model(case.d2_model)
     motions = context.caches.motions
     if key not in motions:
-        from misalign.trajectory.motion import wrist_motion
         from misalign.levels._segments import with_segment_rates
+        from misalign.trajectory.motion import wrist_motion
         trajectory = subject_trajectory(context, case)
         if len(motions) > CaseCaches.MAX_MOTIONS:
             motions.clear()
@@ -194,8 +195,7 @@ def run_case_spec(context: StudyContext, case: CaseSpec):
 def case_row(context: StudyContext, case: CaseSpec) -> dict:
     """The case's row: identity, subject, swept values, metrics (units in the names),
     error, versions. Floats are Python floats, so the row pickles and journals exactly."""
-    from misalign.levels._case import EvaluationError
-    from misalign.levels._case import LevelError
+    from misalign.levels._case import EvaluationError, LevelError
     subject = case.subject
     row = {"case_id": case.case_id, "stage": case.stage, "design": case.design,
            "human_model": case.human, "d2_model": case.d2_model,

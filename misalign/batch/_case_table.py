@@ -23,8 +23,8 @@ import io
 import json
 from pathlib import Path
 
-from misalign.util._files import atomic_output, atomic_write_text, csv_cell
 from misalign.runs._report import OUTPUT_MARKER, OutputError
+from misalign.util._files import atomic_output, atomic_write_text, csv_cell
 
 JOURNAL = "journal"
 STUDY_JSON = "study.json"

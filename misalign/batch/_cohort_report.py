@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from misalign.util._files import atomic_write_bytes, atomic_write_text
 from misalign.runs._runner import versions
+from misalign.util._files import atomic_write_bytes, atomic_write_text
 
 FORCE, SHEAR, PRESSURE = "hand_force_peak_n", "hand_shear_peak_kpa", "hand_pressure_peak_kpa"
 

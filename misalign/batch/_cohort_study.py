@@ -25,13 +25,19 @@ from pathlib import Path
 
 from misalign.batch._case_run import StudyContext, evaluate_batch, neutral_of
 from misalign.batch._case_table import CaseTable, check_study_directory, write_tables
-from misalign.batch._cases import (PROTOCOL, automatic_batch_size, batches, cohort, grid_cases,
-                            trajectory_names)
+from misalign.batch._cases import (
+    PROTOCOL,
+    automatic_batch_size,
+    batches,
+    cohort,
+    grid_cases,
+    trajectory_names,
+)
 from misalign.batch._distributed import Cluster, Progress
-from misalign.util._files import atomic_write_text
-from misalign.runs._runner import StudyError, versions
 from misalign.batch._study_file import StudyFile
+from misalign.runs._runner import StudyError, versions
 from misalign.util._errors import one_line
+from misalign.util._files import atomic_write_text
 
 
 @dataclass
@@ -216,7 +222,8 @@ def run_cohort_study(study: StudyFile, out_dir, *, workers=None, scheduler=None,
         "cases": len(rows), "grid_cases": len(cases), "computed": run_info.computed,
         "reused_from_journal": run_info.reused, "reused_grid_cases": reused_before,
         "failed": len(failed), "workers": n_workers, "scheduler": scheduler or "local",
-        "wall_s": wall_s, "phases": phases, "cases_per_s": (run_info.computed / wall_s if wall_s > 0 else None),
+        "wall_s": wall_s, "phases": phases,
+        "cases_per_s": run_info.computed / wall_s if wall_s > 0 else None,
         "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "versions": versions()}, indent=2) + "\n")
     return run_info

@@ -25,6 +25,7 @@ import math
 import sys
 import threading
 import time
+
 from misalign.util._errors import one_line
 
 # Each worker runs one case at a time on one core: the compiled kernels' own thread pool

@@ -50,15 +50,27 @@ import glob
 import hashlib
 import json
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from misalign.batch._study_specs import (NOT_SWEPT, OPTIMISE_KINDS,  # noqa: F401
-                                         STIFFNESS_ALIASES, CohortSpec, OptimiseSpec,
-                                         SweepAxis, TrajectorySpec, _checked, _optimise,
-                                         _sweep, _table, apply_values, default_bounds,
-                                         parameter_paths)
+import tomllib
+
+from misalign.batch._study_specs import (  # noqa: F401
+    NOT_SWEPT,
+    OPTIMISE_KINDS,
+    STIFFNESS_ALIASES,
+    CohortSpec,
+    OptimiseSpec,
+    SweepAxis,
+    TrajectorySpec,
+    _checked,
+    _optimise,
+    _sweep,
+    _table,
+    apply_values,
+    default_bounds,
+    parameter_paths,
+)
 from misalign.settings._study import SettingsError, StudySettings, build_fields
 from misalign.util._errors import one_line
 

@@ -17,11 +17,8 @@ import sys
 import numpy as np
 
 from misalign.plant._settings import load_settings, validate_settings
-from misalign.util._errors import one_line
-
-from misalign.settings._study import (LEVELS, MODES, MOUNTS, POSTURES, SettingsError,
-                               StudySettings)
-from misalign.util._errors import InputError
+from misalign.settings._study import LEVELS, MODES, MOUNTS, POSTURES, SettingsError, StudySettings
+from misalign.util._errors import InputError, one_line
 
 LOOPBACK_HOST = "127.0.0.1"
 
@@ -253,8 +250,8 @@ def settings_from_arguments(arguments) -> StudySettings:
 
 def design_list() -> str:
     """``--design list``: one line per design (name, DOF, motors, what it does)."""
-    from misalign.plant.designs import DESIGNS
     from misalign.plant._system import system_for
+    from misalign.plant.designs import DESIGNS
     settings = StudySettings()
     lines = []
     for name, design in DESIGNS.items():

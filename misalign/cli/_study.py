@@ -39,9 +39,18 @@ import argparse
 import sys
 from pathlib import Path
 
-from misalign.cli._common import (OneLineErrorParser, add_server_arguments, add_study_arguments,
-                          check_frame_time, check_port_number, design_list, interruptible,
-                          one_line, reporter, settings_from_arguments)
+from misalign.cli._common import (
+    OneLineErrorParser,
+    add_server_arguments,
+    add_study_arguments,
+    check_frame_time,
+    check_port_number,
+    design_list,
+    interruptible,
+    one_line,
+    reporter,
+    settings_from_arguments,
+)
 from misalign.util._errors import InputError
 
 

@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 from pathlib import Path
+
 from misalign.util._errors import InputError
 
 
@@ -50,10 +51,10 @@ def default_workers():
 
 def run_study_file(prog, arguments):
     """Exit status of a study-file run (the body of ``misalign.study.main``)."""
-    from misalign.cli._common import one_line, reporter
     from misalign.batch._distributed import ClusterError
-    from misalign.runs._runner import INPUT_ERRORS
     from misalign.batch._study_file import load_study_file
+    from misalign.cli._common import one_line, reporter
+    from misalign.runs._runner import INPUT_ERRORS
     notice = reporter(prog)
 
     def terminate(signum, frame):
@@ -67,8 +68,9 @@ def run_study_file(prog, arguments):
             check_no_single_study_flags(arguments)
             study = load_study_file(arguments.study)
             out_dir = Path(arguments.out) if arguments.out else Path("results") / study.name
-            from misalign.batch._cohort_study import run_cohort_study, summary_line
             import numpy as np
+
+            from misalign.batch._cohort_study import run_cohort_study, summary_line
             with np.errstate(all="ignore"):
                 run = run_cohort_study(
                     study, out_dir, workers=arguments.workers or (

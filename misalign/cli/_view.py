@@ -39,14 +39,29 @@ import argparse
 import sys
 from pathlib import Path
 
-from misalign.cli._common import (LOOPBACK_HOST, OneLineErrorParser, add_server_arguments,
-                          add_study_arguments, check_frame_time, design_list, interruptible,
-                          one_line, reporter, settings_from_arguments)
+from misalign.cli._common import (
+    LOOPBACK_HOST,
+    OneLineErrorParser,
+    add_server_arguments,
+    add_study_arguments,
+    check_frame_time,
+    design_list,
+    interruptible,
+    one_line,
+    reporter,
+    settings_from_arguments,
+)
 from misalign.runs._runner import INPUT_ERRORS, run_study
-from misalign.viewer._browser import BrowserError
-from misalign.viewer._viewer import (RECORD_FPS, ViewError, check_host, check_port, check_view_outputs,
-                             show_runs)
 from misalign.util._errors import InputError
+from misalign.viewer._browser import BrowserError
+from misalign.viewer._viewer import (
+    RECORD_FPS,
+    ViewError,
+    check_host,
+    check_port,
+    check_view_outputs,
+    show_runs,
+)
 
 
 def build_argument_parser():

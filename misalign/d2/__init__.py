@@ -44,20 +44,44 @@ Layout (each module depends only on those above it):
 Import from ``misalign.d2`` itself; the modules are its layout, not its interface.
 """
 
-from misalign.d2.interface import (D2DomainError, D2FitError, D2ImplausibleError, D2Model,
-                                   D2PoleError)
-from misalign.d2.fitting import _FitProblem  # noqa: F401  (tests drive its residuals directly)
-from misalign.d2.models import (PUBLISHED_COEFFICIENTS, PUBLISHED_NEUTRAL_D2_MM, ConstantD2,
-                                FitResult, PolynomialD2, RationalD2)
-from misalign.d2.two_row import TwoRowD2
-from misalign.d2.domain import (PLAUSIBLE_D2_MM, D2Domain, conditioned_domain,
-                                data_hull_domain, model_domain)
+from misalign.d2.domain import (
+                                   PLAUSIBLE_D2_MM,
+                                   D2Domain,
+                                   conditioned_domain,
+                                   data_hull_domain,
+                                   model_domain,
+)
 from misalign.d2.evaluation import POLICIES, D2Evaluation, evaluate_d2
+from misalign.d2.fitting import _FitProblem  # noqa: F401  (tests drive its residuals directly)
+from misalign.d2.interface import (
+                                   D2DomainError,
+                                   D2FitError,
+                                   D2ImplausibleError,
+                                   D2Model,
+                                   D2PoleError,
+)
+from misalign.d2.models import (
+                                   PUBLISHED_COEFFICIENTS,
+                                   PUBLISHED_NEUTRAL_D2_MM,
+                                   ConstantD2,
+                                   FitResult,
+                                   PolynomialD2,
+                                   RationalD2,
+)
+from misalign.d2.registry import (
+                                   D2_MODEL_NAMES,
+                                   d2_model_by_name,
+                                   d2_model_from_dict,
+                                   default_d2_model,
+)
 from misalign.d2.sensitivities import D2Sensitivity, sensitivity
-from misalign.d2.registry import (D2_MODEL_NAMES, d2_model_by_name, d2_model_from_dict,
-                                  default_d2_model)
-from misalign.d2.statistics import (PAPER_GOODNESS_OF_FIT, PAPER_VALIDATION,  # noqa: F401
-                                    goodness_of_fit, validate_per_subject)
+from misalign.d2.statistics import (  # noqa: F401
+                                   PAPER_GOODNESS_OF_FIT,
+                                   PAPER_VALIDATION,
+                                   goodness_of_fit,
+                                   validate_per_subject,
+)
+from misalign.d2.two_row import TwoRowD2
 
 __all__ = [
     "D2Model", "D2PoleError", "D2FitError", "RationalD2", "PolynomialD2", "ConstantD2",

@@ -30,10 +30,10 @@ import math
 
 import numpy as np
 
-from misalign.wrist import _chain as wrist
-from misalign.util._blocks import in_blocks
 from misalign.d2.interface import _broadcast_angles, _raise_if_not_finite
+from misalign.util._blocks import in_blocks
 from misalign.util._errors import InputError
+from misalign.wrist import _chain as wrist
 
 __all__ = ["D2Domain", "PLAUSIBLE_D2_MM", "PROTOCOL_FE_DEG", "PROTOCOL_RUD_BAND_DEG",
            "PHYSIOLOGICAL_FE_DEG", "PHYSIOLOGICAL_RUD_DEG", "CONDITIONING_MIN_DENOMINATOR",
@@ -249,7 +249,11 @@ class D2Domain:
 # --------------------------------------------------------------------------- building
 
 
-def _gradient_mm_per_rad(model, rud, fe, step_rad=math.radians(1e-3)):
+# The finite-difference step of the slope estimate: 0.001 deg.
+_GRADIENT_STEP_RAD = math.radians(1e-3)
+
+
+def _gradient_mm_per_rad(model, rud, fe, step_rad=_GRADIENT_STEP_RAD):
     gradient = getattr(model, "gradient", None)
     if gradient is not None:
         return gradient(rud, fe)

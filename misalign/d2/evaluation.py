@@ -12,8 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from misalign.d2.domain import PLAUSIBLE_D2_MM, D2Domain, model_domain
-from misalign.d2.interface import (D2DomainError, D2ImplausibleError, _broadcast_angles,
-                                   _raise_if_not_finite)
+from misalign.d2.interface import (
+    D2DomainError,
+    D2ImplausibleError,
+    _broadcast_angles,
+    _raise_if_not_finite,
+)
 
 __all__ = ["D2Evaluation", "POLICIES", "evaluate_d2"]
 

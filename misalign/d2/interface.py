@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
 from misalign.util._errors import InputError
 
 __all__ = ["D2Model", "D2PoleError", "D2FitError", "D2DomainError", "D2ImplausibleError"]

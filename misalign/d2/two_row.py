@@ -26,10 +26,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from misalign.wrist import _chain as wrist
 from misalign.d2.interface import _broadcast_angles, _raise_if_not_finite
-from misalign.wrist._chain import hand_rotation
 from misalign.util._errors import InputError
+from misalign.wrist import _chain as wrist
+from misalign.wrist._chain import hand_rotation
 
 __all__ = ["TwoRowD2"]
 

@@ -1,4 +1,6 @@
-"""The evaluation levels: one case (a design on one motion), the kinematic, quasi-static and dynamic levels that each return a plant trajectory, the one readout that turns it into loads, metrics, segments and Drake's per-sample oracle."""
+"""The evaluation levels: one case (a design on one motion), the kinematic, quasi-static
+and dynamic levels that each return a plant trajectory, the one readout that turns it
+into loads, metrics, segments and Drake's per-sample oracle."""
 
 from misalign.util._lazy import lazy_exports
 

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from misalign.trajectory.motion import WristMotion
 from misalign.plant._system import WristExoSystem, configure_context, system_for
 from misalign.plant.tree._tree import KinematicTree, kinematic_tree
+from misalign.trajectory.motion import WristMotion
 from misalign.util._errors import InputError
 
 

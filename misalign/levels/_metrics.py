@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from misalign.trajectory.motion import WristMotion
 from misalign.levels._readout import Loads
 from misalign.settings._study import COMFORT_LOADS, ComfortSettings
+from misalign.trajectory.motion import WristMotion
 
 # The old flag's vocabulary, mildest first.
 COMFORT_LEVELS = ("below-discomfort", "discomfort-possible", "pain-possible")

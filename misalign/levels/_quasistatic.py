@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from misalign.plant.tree import _kernels as tree_kernels
 from misalign.levels._case import EvaluationError, PlantTrajectory, StudyCase
 from misalign.levels._kinematic import evaluate_kinematic
+from misalign.plant.tree import _kernels as tree_kernels
 from misalign.plant.tree._kernels import FLOATING, PRISMATIC, REVOLUTE
 
 # Moments are divided by this lever (m) so force and moment residuals weigh alike.

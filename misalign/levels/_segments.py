@@ -17,8 +17,8 @@ import numpy as np
 
 from misalign.levels._case import PlantTrajectory, case_with
 from misalign.levels._evaluate import evaluate
-from misalign.trajectory.motion import WristMotion, signal_rate
 from misalign.levels._readout import Loads, StrapLoads, read_loads
+from misalign.trajectory.motion import WristMotion, signal_rate
 
 __all__ = ["with_segment_rates", "evaluate_by_segment", "recording_columns"]
 

@@ -1,4 +1,6 @@
-"""The plant layer: the Drake MultibodyPlant of a human wrist model and an exoskeleton design joined by straps, the design and human registries, and the kinematic tree compiled from the plant."""
+"""The plant layer: the Drake MultibodyPlant of a human wrist model and an exoskeleton
+design joined by straps, the design and human registries, and the kinematic tree
+compiled from the plant."""
 
 from misalign.util._lazy import lazy_exports
 

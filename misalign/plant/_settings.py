@@ -11,8 +11,13 @@ import dataclasses
 from pathlib import Path
 
 from misalign.settings._ranges import range_violation
-from misalign.settings._study import (DesignTable, SettingsError, StudySettings,
-                                      build_fields, validate)
+from misalign.settings._study import (
+    DesignTable,
+    SettingsError,
+    StudySettings,
+    build_fields,
+    validate,
+)
 from misalign.settings._study import load_settings as _load_raw_settings
 
 

@@ -1,11 +1,11 @@
 """The Drake MultibodyPlant of a human wrist strapped to an exoskeleton design.
 
-The human is one of ``misalign.plant.humans``' models (default ``yu_xu``, the paper's chain in
-``models/human_wrist.sdf``: a prismatic d2 along X0, revolute RUD and FE, the hand), its
-forearm welded to the world (the world frame *is* the paper's {0}). A design's model
-(its SDF in ``models/``) is added beside it and the two are joined by compliant cuffs, ``LinearBushingRollPitchYaw`` force elements between
-an exo cuff frame (A) and the limb's cuff frame (C). Two orthogonal choices shape the
-plant:
+The human is one of ``misalign.plant.humans``' models (default ``yu_xu``, the paper's
+chain in ``models/human_wrist.sdf``: a prismatic d2 along X0, revolute RUD and FE, the
+hand), its forearm welded to the world (the world frame *is* the paper's {0}). A
+design's model (its SDF in ``models/``) is added beside it and the two are joined by
+compliant cuffs, ``LinearBushingRollPitchYaw`` force elements between an exo cuff frame
+(A) and the limb's cuff frame (C). Two orthogonal choices shape the plant:
 
 * the **mount** of the exo base: ``rigid`` (welded to the forearm: an upper bound on the
   hand strap's load, since nothing else can give) or ``strapped`` (floating on a forearm
@@ -35,8 +35,12 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import (JointActuatorIndex, LinearBushingRollPitchYaw,
-                                    PrismaticJoint, RevoluteJoint)
+from pydrake.multibody.tree import (
+    JointActuatorIndex,
+    LinearBushingRollPitchYaw,
+    PrismaticJoint,
+    RevoluteJoint,
+)
 
 from misalign.plant._frames import R_BodyCuff, cuff_pose  # noqa: F401  (re-exported)
 from misalign.settings._study import MOUNTS

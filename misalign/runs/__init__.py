@@ -1,4 +1,5 @@
-"""Studies and comparisons as a library: one case pipeline per run, its files (tables, summary, plots) and the comparison table."""
+"""Studies and comparisons as a library: one case pipeline per run, its files (tables,
+summary, plots) and the comparison table."""
 
 from misalign.util._lazy import lazy_exports
 

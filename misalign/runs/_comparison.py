@@ -20,9 +20,9 @@ import json
 
 import numpy as np
 
-from misalign.util._files import csv_cell
 from misalign.runs._report import replace_directory
 from misalign.runs._runner import fill_case_directory, summary_of, versions
+from misalign.util._files import csv_cell
 
 RANK_BY = "hand_force_peak_n"
 

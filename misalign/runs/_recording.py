@@ -4,8 +4,13 @@ calibration and filter settings; ``StudyError`` is a study's bad input."""
 
 from __future__ import annotations
 
-from misalign.trajectory import (Trajectory, TrajectoryError, default_trajectory_path,
-                                 load_trajectory, parse_column_mapping)
+from misalign.trajectory import (
+    Trajectory,
+    TrajectoryError,
+    default_trajectory_path,
+    load_trajectory,
+    parse_column_mapping,
+)
 from misalign.util._errors import InputError
 
 

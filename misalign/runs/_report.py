@@ -20,7 +20,6 @@ from misalign.runs._strap_plot import AXES, plot_strap_loads
 from misalign.util._errors import InputError
 
 
-
 def _per_sample(values, n, name):
     values = np.asarray(values, dtype=float)
     if values.shape != (n,):

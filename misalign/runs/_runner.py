@@ -17,23 +17,35 @@ from pathlib import Path
 import numpy as np
 
 from misalign import __version__
-from misalign.util._errors import InputError, one_line
-from misalign.levels._case import EvaluationError, PlantTrajectory, StudyCase
-from misalign.levels._pipeline import (evaluate_case, prepare_case, refuse_non_finite,
-                                       tuning_objective)
-from misalign.d2 import (D2DomainError, D2ImplausibleError, D2PoleError,
-                         d2_model_by_name, sensitivity)
-from misalign.plant.designs import design_by_name
-from misalign.levels._case import LevelError
-from misalign.trajectory.motion import WristMotion, wrist_motion
+from misalign.d2 import (
+    D2DomainError,
+    D2ImplausibleError,
+    D2PoleError,
+    d2_model_by_name,
+    sensitivity,
+)
+from misalign.levels._case import EvaluationError, LevelError, PlantTrajectory, StudyCase
+from misalign.levels._pipeline import (
+    evaluate_case,
+    prepare_case,
+    refuse_non_finite,
+    tuning_objective,
+)
 from misalign.levels._readout import Loads
 from misalign.levels._segments import recording_columns, with_segment_rates
 from misalign.plant._settings import validate_settings
-from misalign.settings._study import StudySettings
+from misalign.plant.designs import design_by_name
 from misalign.runs._recording import StudyError, load_study_trajectory
-from misalign.runs._selection import (Selection, selected_d2_models,  # noqa: F401
-                                      selected_designs, selected_humans)
+from misalign.runs._selection import (  # noqa: F401
+    Selection,
+    selected_d2_models,
+    selected_designs,
+    selected_humans,
+)
+from misalign.settings._study import StudySettings
 from misalign.trajectory import Trajectory
+from misalign.trajectory.motion import WristMotion, wrist_motion
+from misalign.util._errors import InputError, one_line
 
 # What the user must know when a study runs on the paper's printed regression.
 PAPER_READING_NOTES = {

@@ -1,4 +1,5 @@
-"""The settings layer: typed study settings loaded from TOML, their physical ranges, the recording table and the errors that name a file and field."""
+"""The settings layer: typed study settings loaded from TOML, their physical ranges, the
+recording table and the errors that name a file and field."""
 
 from misalign.util._lazy import lazy_exports
 

@@ -20,19 +20,25 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import tomllib
+
 from misalign.settings._errors import SettingsError
+from misalign.settings._parts import (  # noqa: F401
+    COMFORT_LOADS,
+    POSTURE_GRAVITY_M_S2,
+    POSTURES,
+    Anthropometry,
+    ComfortSettings,
+    ExoSettings,
+    PostureGravity,
+    StrapSettings,
+)
 from misalign.settings._ranges import bounded, range_violation
-from misalign.settings._parts import (COMFORT_LOADS, POSTURE_GRAVITY_M_S2, POSTURES,  # noqa: F401
-                                      Anthropometry, ComfortSettings, ExoSettings,
-                                      PostureGravity, StrapSettings)
 from misalign.settings._recording import RecordingSettings, validate_recording
 from misalign.util._errors import one_line
-
-
 
 
 @dataclass(frozen=True)

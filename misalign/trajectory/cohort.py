@@ -26,11 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
-from misalign.trajectory import protocol
-
-from misalign.wrist import _chain as wrist
 from misalign.d2 import RationalD2, evaluate_d2
+from misalign.trajectory import protocol
 from misalign.util._errors import InputError
+from misalign.wrist import _chain as wrist
 
 # The synthetic truth: eq. (fit_z) with a benign denominator (0.95-1.17 on the
 # protocol box), flexion-positive beta4.

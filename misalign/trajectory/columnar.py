@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from misalign.util._blocks import in_blocks
 from misalign.trajectory.units import _DECIMAL_CONTEXT, _RAD_PER_DEG_DECIMAL
+from misalign.util._blocks import in_blocks
 
 __all__ = ["ColumnarUnavailable", "columnar_columns", "ColumnarColumns"]
 

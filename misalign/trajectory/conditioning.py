@@ -21,9 +21,13 @@ import dataclasses
 import numpy as np
 
 from misalign.trajectory.reading import RecordedSeries, _cell_error, _list_rows
-from misalign.trajectory.samples import (D2_ENVELOPE_MM, FE_ENVELOPE_DEG,
-                                         REGULAR_GRID_TOLERANCE_PERIODS, RUD_ENVELOPE_DEG,
-                                         TrajectoryError)
+from misalign.trajectory.samples import (
+    D2_ENVELOPE_MM,
+    FE_ENVELOPE_DEG,
+    REGULAR_GRID_TOLERANCE_PERIODS,
+    RUD_ENVELOPE_DEG,
+    TrajectoryError,
+)
 
 __all__ = ["check_time_runs_forward", "window_recording", "neutral_offsets",
            "subtract_offsets", "check_plausible_ranges", "condition_recording",

@@ -10,15 +10,21 @@ collects the notes and facts they make.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from misalign.trajectory.conditioning import (ANGLE_LIMIT_DEG, GAP_POLICIES,
-                                              check_plausible_ranges, check_time_runs_forward,
-                                              condition_recording, neutral_offsets,
-                                              subtract_offsets, window_recording)
+from misalign.trajectory.conditioning import (
+    ANGLE_LIMIT_DEG,
+    GAP_POLICIES,
+    check_plausible_ranges,
+    check_time_runs_forward,
+    condition_recording,
+    neutral_offsets,
+    subtract_offsets,
+    window_recording,
+)
 from misalign.trajectory.reading import read_recording
 from misalign.trajectory.samples import Trajectory, TrajectoryError
 

@@ -26,14 +26,18 @@ from pathlib import Path
 
 import numpy as np
 
-from misalign.wrist import _chain as wrist
-from misalign.trajectory.opensim import (OPENSIM_SUFFIXES, opensim_default_mapping,
-                                         read_opensim_rows)
-from misalign.trajectory.samples import TrajectoryError
-from misalign.trajectory.times import (_FORMAT_DESCRIPTIONS, _HALF_DAY_S, _SECONDS_PER_DAY,
-                                       _detect_time_format, _parse_time)
+from misalign.trajectory.opensim import OPENSIM_SUFFIXES, opensim_default_mapping, read_opensim_rows
 from misalign.trajectory.poses import ROTATION_ORTHONORMALITY_TOLERANCE, rotation_defects
+from misalign.trajectory.samples import TrajectoryError
+from misalign.trajectory.times import (
+    _FORMAT_DESCRIPTIONS,
+    _HALF_DAY_S,
+    _SECONDS_PER_DAY,
+    _detect_time_format,
+    _parse_time,
+)
 from misalign.trajectory.units import _DECIMAL_CONTEXT, _radians_from_degrees_decimal
+from misalign.wrist import _chain as wrist
 
 __all__ = ["RecordedSeries", "read_recording", "parse_column_mapping", "CANONICAL_COLUMNS",
            "ROTATION_ORTHONORMALITY_TOLERANCE", "rotation_defects"]

@@ -11,13 +11,13 @@ Trajectory built from arrays and a loaded recording must stay inside.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
-from misalign.wrist import _chain as wrist
 from misalign.util._errors import InputError
+from misalign.wrist import _chain as wrist
 
 __all__ = ["Trajectory", "TrajectoryError", "RUD_ENVELOPE_DEG", "FE_ENVELOPE_DEG",
            "D2_ENVELOPE_MM", "ENVELOPE_WIDENING_DEG", "REGULAR_GRID_TOLERANCE_PERIODS"]
@@ -233,7 +233,7 @@ class Trajectory:
         d2_rate = None if self.d2_mm is None else derivative(self.d2_mm)
         return derivative(self.rud_rad), derivative(self.fe_rad), d2_rate
 
-    def same_samples(self, other: "Trajectory") -> bool:
+    def same_samples(self, other: Trajectory) -> bool:
         """True when time, angles, d2 and sample rate are identical bit for bit."""
         def bits(values):
             return None if values is None else values.tobytes()

@@ -5,12 +5,12 @@
 from __future__ import annotations
 
 import io
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
-from misalign.util._files import atomic_write_text
 from misalign.trajectory.samples import Trajectory
 from misalign.trajectory.units import _degrees_text
+from misalign.util._files import atomic_write_text
 
 __all__ = ["write_trajectory_csv", "write_trajectory_mot"]
 

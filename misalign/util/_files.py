@@ -19,8 +19,8 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 __all__ = ["atomic_output", "atomic_write_text", "atomic_write_bytes", "OUTPUT_FILE_MODE"]
 

@@ -1,4 +1,5 @@
-"""The 3D viewer on viser: the scene from SceneGraph, the GUI, runs on a timeline, recording and offscreen rendering."""
+"""The 3D viewer on viser: the scene from SceneGraph, the GUI, runs on a timeline,
+recording and offscreen rendering."""
 
 from misalign.util._lazy import lazy_exports
 

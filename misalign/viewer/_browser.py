@@ -81,8 +81,7 @@ def _screenshot_once(url, path, *, window=WINDOW, budget_ms=VIRTUAL_TIME_BUDGET_
         if log is not None:
             command[1:1] = ["--enable-logging=stderr", "--v=0"]
         try:
-            done = subprocess.run(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                  timeout=timeout_s, text=True)
+            done = subprocess.run(command, capture_output=True, timeout=timeout_s, text=True)
         except subprocess.TimeoutExpired:
             raise BrowserError(f"headless Chromium timed out after {timeout_s:.0f} s "
                                f"rendering {url}") from None

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from misalign.viewer._study_scene import COLORS, PARTS, case_label
 from misalign.util._errors import one_line
+from misalign.viewer._study_scene import COLORS, PARTS, case_label
 
 PLOT_POINTS = 400                    # plot decimated to this many samples
 PLAY_TICK_S = 1.0 / 30.0
@@ -172,7 +172,7 @@ class ViewerGui:
             hand = run.loads.hand.force_magnitude_n[index]
             if single:
                 forearm = run.loads.forearm.force_magnitude_n[index]
-                hex_of = lambda rgb: "#%02x%02x%02x" % rgb  # noqa: E731
+                hex_of = lambda rgb: "#{:02x}{:02x}{:02x}".format(*rgb)
                 lines.append(("hand N", hex_of(COLORS["hand_force"]), hand))
                 name = "mount N" if run.loads.forearm_is_mount else "forearm N"
                 lines.append((name, hex_of(COLORS["forearm_force"]), forearm))

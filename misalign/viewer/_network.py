@@ -10,6 +10,7 @@ import ipaddress
 import socket
 import sys
 import time
+
 from misalign.util._errors import InputError
 
 LOOPBACK_HOST = "127.0.0.1"

@@ -38,16 +38,33 @@ from pathlib import Path
 
 import numpy as np
 
-from misalign.viewer._offscreen import RECORD_FPS, check_view_outputs, write_offscreen
-from misalign.viewer._study_scene import (ARROW_DORSAL_OFFSET_M, CASE_LABEL_POSITION_M, COLORS,
-                                  D2_MODEL_SPACING_M, DESIGN_SPACING_M,
-                                  FORCE_SCALE_M_PER_N, HUMAN_OPACITY,
-                                  MISALIGNMENT_DRAWN_SCALE, PARTS, StudyScene, _layout,
-                                  case_label, drawn_plant)
 from misalign.viewer._gui import CASE_COLORS, PLAY_TICK_S, PLOT_POINTS, ViewerGui
-from misalign.viewer._network import (LOOPBACK_HOST, ViewError, check_host, check_port,
-                                     is_loopback, port_is_free, serve_forever)
+from misalign.viewer._network import (
+    LOOPBACK_HOST,
+    ViewError,
+    check_host,
+    check_port,
+    is_loopback,
+    port_is_free,
+    serve_forever,
+)
+from misalign.viewer._offscreen import RECORD_FPS, check_view_outputs, write_offscreen
 from misalign.viewer._runs import _trajectory_key, compute_runs, study_settings_of
+from misalign.viewer._study_scene import (
+    ARROW_DORSAL_OFFSET_M,
+    CASE_LABEL_POSITION_M,
+    COLORS,
+    D2_MODEL_SPACING_M,
+    DESIGN_SPACING_M,
+    FORCE_SCALE_M_PER_N,
+    HUMAN_OPACITY,
+    MISALIGNMENT_DRAWN_SCALE,
+    PARTS,
+    StudyScene,
+    _layout,
+    case_label,
+    drawn_plant,
+)
 
 __all__ = [
     "ARROW_DORSAL_OFFSET_M", "CAMERA_BACK_OFF", "CAMERA_DISTANCE_M", "CASE_COLORS",

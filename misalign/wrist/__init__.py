@@ -1,4 +1,5 @@
-"""The wrist's kinematics: Yu & Xu's modified-DH chain (forward kinematics, exact inverse kinematics) and its compiled kernels."""
+"""The wrist's kinematics: Yu & Xu's modified-DH chain (forward kinematics, exact inverse
+kinematics) and its compiled kernels."""
 
 from misalign.util._lazy import lazy_exports
 

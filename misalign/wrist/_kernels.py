@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-
 # --------------------------------------------------------------------------------------
 # The wrist's forward kinematics (see misalign.wrist._chain.forward_kinematics).
 

@@ -50,8 +50,8 @@ class ActiveD2Design(FixedAxisDesign):
         return d2_model_by_name(parameters.estimator_d2_model)
 
     def prepare(self, parameters, *, centre_mm, motion, d2_model, objective=None):
-        from misalign.plant.designs.base import Preparation
         from misalign.d2 import evaluate_d2
+        from misalign.plant.designs.base import Preparation
         estimator = self.estimator(parameters, d2_model)
         # The device's controller keeps its estimator inside the estimator's domain of
         # validity, as the study does with its own d2 model: clamped, never at a pole.

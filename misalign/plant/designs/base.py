@@ -26,8 +26,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import (ForceElementIndex, LinearBushingRollPitchYaw,
-                                    PrismaticJoint, RevoluteJoint, SpatialInertia)
+from pydrake.multibody.tree import (
+    ForceElementIndex,
+    LinearBushingRollPitchYaw,
+    PrismaticJoint,
+    RevoluteJoint,
+    SpatialInertia,
+)
 
 from misalign.plant._frames import R_BodyCuff
 

@@ -1,4 +1,5 @@
-"""The kinematic tree read from a MultibodyPlant and its compiled loops (kinematics, strap forces, statics)."""
+"""The kinematic tree read from a MultibodyPlant and its compiled loops (kinematics, strap
+forces, statics)."""
 
 from misalign.util._lazy import lazy_exports
 

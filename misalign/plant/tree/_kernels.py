@@ -18,8 +18,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from misalign.plant.tree._kinematics import (BLOCK, CHUNKS, FLOATING, PRISMATIC, REVOLUTE, WELD,
-                                      evaluate_states, frame_poses)
+from misalign.plant.tree._kinematics import (
+    BLOCK,
+    CHUNKS,
+    FLOATING,
+    PRISMATIC,
+    REVOLUTE,
+    WELD,
+    evaluate_states,
+    frame_poses,
+)
 from misalign.plant.tree._math import fast, rotation_vector_to_quaternion
 from misalign.plant.tree._statics import quasi_static_balance
 

@@ -37,8 +37,21 @@ import numba
 import numpy as np
 from numba import njit
 
-from misalign.plant.tree._math import (_add, _axis_angle, _cross, _dot, _load, _mul, _position,
-                                _quaternion_pose, _rotate, _rotate_back, _scale, _sub, fast)
+from misalign.plant.tree._math import (
+    _add,
+    _axis_angle,
+    _cross,
+    _dot,
+    _load,
+    _mul,
+    _position,
+    _quaternion_pose,
+    _rotate,
+    _rotate_back,
+    _scale,
+    _sub,
+    fast,
+)
 
 WELD, REVOLUTE, PRISMATIC, FLOATING = 0, 1, 2, 3
 # At most this many threads share a pass over the states.

@@ -8,8 +8,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from misalign.plant.tree._kinematics import (FLOATING, REVOLUTE, _block_generalized,
-                                      _block_kinematics, _workspace)
+from misalign.plant.tree._kinematics import (
+    FLOATING,
+    REVOLUTE,
+    _block_generalized,
+    _block_kinematics,
+    _workspace,
+)
 from misalign.plant.tree._math import fast, rotation_vector_to_quaternion
 
 # --------------------------------------------------------------------------------------
@@ -128,7 +133,7 @@ def quasi_static_balance(q, tree, frames, bushings, inertia, gravity, passive_ki
                 x[j] = 2.0 * solution[s - 1, j] - solution[s - 2, j]
         # Friction joints may switch between sticking and sliding: a few passes.
         ok = False
-        for switch_pass in range(4):
+        for _switch_pass in range(4):
             for p in range(passive_count):
                 if friction_state[p] == 2:
                     k = _unknown_index(p, passive_kind)
