@@ -257,3 +257,37 @@ def test_github_slugs():
     assert github_slug("The human models (`--human`)") == "the-human-models---human"
     assert github_slug("Fitting d2 (`python -m misalign.fit`)") == "fitting-d2-python--m-misalignfit"
     assert github_slug("Reading the report, and the answers") == "reading-the-report-and-the-answers"
+
+
+DOTTED_NAME = re.compile(r"\bmisalign(?:\.[A-Za-z_][A-Za-z0-9_]*)+")
+
+
+def name_problems(text: str) -> list[str]:
+    """Every dotted ``misalign.x.y`` the text names that is neither a module nor an
+    attribute of its parent (a renamed module or a name no longer exported)."""
+    problems = []
+    for name in sorted(set(DOTTED_NAME.findall(text))):
+        name = name.rstrip(".")
+        try:
+            importlib.import_module(name)
+            continue
+        except ImportError:
+            pass
+        parent, _, attribute = name.rpartition(".")
+        try:
+            getattr(importlib.import_module(parent), attribute)
+        except (ImportError, AttributeError):
+            problems.append(name)
+    return problems
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_every_name_the_docs_give_exists(page):
+    assert not name_problems(page.read_text()), name_problems(page.read_text())
+
+
+def test_the_name_check_sees_a_stale_name():
+    assert name_problems("see misalign.levels.evaluate_case and misalign.case") == [
+        "misalign.case"]
+    assert name_problems("misalign.plant.no_such_function") == [
+        "misalign.plant.no_such_function"]

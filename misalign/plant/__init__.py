@@ -5,19 +5,17 @@ compiled from the plant."""
 from misalign.util._lazy import lazy_exports
 
 _EXPORTS = {
-    "load_settings": "_settings",
-    "validate_settings": "_settings",
     "DRIVES": "_system",
     "R_BodyCuff": "_frames",
     "WristExoSystem": "_system",
-    "actuator_index": "_system",
     "add_wrist_and_exo": "_system",
     "configure_context": "_system",
     "cuff_pose": "_frames",
+    "load_settings": "_settings",
     "make_parser": "_system",
     "models_directory": "_system",
-    "set_joint_positions": "_system",
     "system_for": "_system",
+    "validate_settings": "_settings",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
