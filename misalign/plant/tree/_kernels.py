@@ -32,7 +32,7 @@ from misalign.plant.tree._math import fast, rotation_vector_to_quaternion
 from misalign.plant.tree._statics import quasi_static_balance
 
 __all__ = ["BLOCK", "CHUNKS", "FLOATING", "PRISMATIC", "REVOLUTE", "WELD", "evaluate_states",
-           "fast", "fill_columns", "frame_poses", "load_compiled_kernels", "quasi_static_balance",
+           "fast", "fill_columns", "frame_poses", "quasi_static_balance",
            "rotation_vector_to_quaternion"]
 
 
@@ -61,15 +61,3 @@ def _fill_columns_compiled(out, default_row, sources, columns, scales):
             out[i, j] = default_row[j]
         for k in range(len(sources)):
             out[i, columns[k]] = sources[k][i] * scales[k]
-
-
-@njit(cache=True)
-def _first_value(values):
-    return values[0]
-
-
-def load_compiled_kernels():
-    """Load numba's type and target registries now (about 0.3 s, once per process, at
-    the first call of any compiled function) through a one-line kernel of fixed
-    signature: the study calls it while a long recording loads on a thread."""
-    _first_value(np.zeros(1))
