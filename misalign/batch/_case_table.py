@@ -34,8 +34,9 @@ def check_study_directory(out_dir, fingerprint) -> bool:
     """Refuse (OutputError, one line) a DIR this study cannot own; True when it holds
     this study's journal (a resume)."""
     out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise OutputError(f"--out {out_dir}: is a file, not a directory")
+    if out_dir.is_symlink() or (out_dir.exists() and not out_dir.is_dir()):
+        from misalign.runs._report import check_output_directory
+        check_output_directory(out_dir)  # refuses it, naming why
     if not out_dir.is_dir() or not any(out_dir.iterdir()):
         from misalign.runs._report import check_output_directory
         check_output_directory(out_dir)

@@ -133,8 +133,9 @@ def _study(parser, arguments):
         settings = settings_from_arguments(arguments)
         if arguments.out:
             # An unusable destination is refused before the study runs, not after.
-            from misalign.runs._report import check_output_directory
-            check_output_directory(arguments.out)
+            from misalign.runs._output import check_output_directory, study_inputs
+            check_output_directory(arguments.out,
+                                   inputs=[arguments.config, *study_inputs(settings)])
         if wants_view:
             from misalign.viewer._viewer import check_host, check_view_outputs
             # Refuse a non-loopback address or an unwritable output before the study

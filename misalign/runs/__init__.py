@@ -5,11 +5,11 @@ from misalign.util._lazy import lazy_exports
 
 _EXPORTS = {
     "INPUT_ERRORS": "_runner",
-    "OutputError": "_report",
+    "OutputError": "_output",
     "Selection": "_selection",
     "StudyError": "_recording",
     "StudyRun": "_runner",
-    "check_output_directory": "_report",
+    "check_output_directory": "_output",
     "format_metrics": "_runner",
     "format_table": "_comparison",
     "load_study_trajectory": "_recording",

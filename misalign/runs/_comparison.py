@@ -20,7 +20,7 @@ import json
 
 import numpy as np
 
-from misalign.runs._report import replace_directory
+from misalign.runs._output import replace_directory, study_inputs
 from misalign.runs._runner import fill_case_directory, summary_of, versions
 from misalign.util._files import csv_cell
 
@@ -208,7 +208,8 @@ def write_comparison(runs, out_dir):
         (staging / "comparison.png").write_bytes(png)
         (staging / "report.html").write_text(report_html(runs, png))
 
-    return replace_directory(out_dir, fill)
+    inputs = [path for run in runs for path in study_inputs(run.settings)]
+    return replace_directory(out_dir, fill, inputs=inputs)
 
 
 __all__ = ["comparison_csv", "format_table", "write_comparison", "ranked", "summary_of"]

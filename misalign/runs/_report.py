@@ -9,15 +9,18 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from misalign.levels._metrics import cuff_pressure_kpa, cuff_shear_kpa, joint_units
+from misalign.runs._output import (  # noqa: F401  (re-exported)
+    OUTPUT_MARKER,
+    OutputError,
+    check_output_directory,
+    replace_directory,
+)
 from misalign.runs._strap_plot import AXES, plot_strap_loads
-from misalign.util._errors import InputError
 
 
 def _per_sample(values, n, name):
@@ -179,63 +182,3 @@ def write_case_files(directory, *, columns, summary, plot_title, timeseries_form
     plot_strap_loads(directory / "strap_loads.png", columns, plot_title)
 
 
-# Marks a directory as one misalign wrote, so a rerun may replace it whole.
-OUTPUT_MARKER = ".misalign-output"
-
-
-class OutputError(InputError):
-    """An output destination that cannot be used; the message names it and the fix."""
-
-
-def check_output_directory(out_dir):
-    """Refuse, before any work, an output directory a run could not own: an existing
-    file, a directory holding files misalign did not write, an unwritable place."""
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise OutputError(f"--out {out_dir}: is a file, not a directory")
-    if out_dir.is_dir() and any(out_dir.iterdir()) and not _is_misalign_output(out_dir):
-        raise OutputError(f"--out {out_dir}: holds files misalign did not write; choose a "
-                          "new or empty directory (a rerun replaces only misalign's own)")
-    parent = out_dir if out_dir.is_dir() else _existing_parent(out_dir)
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"--out {out_dir}: {parent} is not writable")
-
-
-def _is_misalign_output(directory):
-    """Our marker, or (written before the marker existed) a study's or comparison's
-    summary at the top."""
-    return any((directory / name).is_file()
-               for name in (OUTPUT_MARKER, "summary.json", "comparison.csv"))
-
-
-def _existing_parent(path):
-    path = path.absolute()
-    while not path.exists():
-        path = path.parent
-    return path
-
-
-def replace_directory(out_dir, fill):
-    """Build a whole output directory in a staging directory beside it with
-    ``fill(staging)``, then put it in the place of ``out_dir``: each run owns its
-    directory (no file of an earlier run survives beside the new ones), and a failure
-    leaves the old one as it was."""
-    out_dir = Path(out_dir)
-    check_output_directory(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
-    retired = None
-    try:
-        fill(staging)
-        (staging / OUTPUT_MARKER).write_text("written by misalign; a rerun replaces this "
-                                             "directory\n")
-        os.chmod(staging, 0o755)
-        if out_dir.exists():
-            retired = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-old-", dir=out_dir.parent))
-            os.replace(out_dir, retired / out_dir.name)
-        os.replace(staging, out_dir)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-        if retired is not None:
-            shutil.rmtree(retired, ignore_errors=True)
-    return out_dir

@@ -313,8 +313,9 @@ def fill_case_directory(run: StudyRun, directory):
 
 def write_study(run: StudyRun, out_dir) -> Path:
     """One case's files, atomically, into out_dir."""
-    from misalign.runs._report import replace_directory
-    return replace_directory(out_dir, lambda staging: fill_case_directory(run, staging))
+    from misalign.runs._output import replace_directory, study_inputs
+    return replace_directory(out_dir, lambda staging: fill_case_directory(run, staging),
+                             inputs=study_inputs(run.settings))
 
 
 def format_metrics(run: StudyRun) -> str:
