@@ -82,3 +82,5 @@ def test_one_line_is_the_first_line_or_the_type():
     assert one_line(ValueError("first\nsecond")) == "first"
     assert one_line(KeyError()) == "KeyError"
     assert one_line(RuntimeError("\n")) == "RuntimeError"
+    huge = one_line(ValueError("field x: " + "9" * 20_000_000))
+    assert len(huge) < 600 and huge.endswith("(cut: 20000009 characters)")

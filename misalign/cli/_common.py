@@ -35,7 +35,7 @@ class OneLineErrorParser(argparse.ArgumentParser):
                                "naming the file that holds it")
 
     def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(ValueError(message))}\n")
 
 
 def reporter(prog, kind="note"):

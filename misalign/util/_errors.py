@@ -11,8 +11,16 @@ class InputError(ValueError):
     """Bad input; the message names the file, row or field."""
 
 
+# A one-line report echoes at most this much of a message: a value pasted whole into it
+# (a 20 MB cell, say) is cut, with its length said.
+MAX_LINE_CHARS = 500
+
+
 def one_line(error: BaseException) -> str:
-    """The first line of an error's message (its type's name when it has none): what a
-    one-line report prints."""
+    """The first line of an error's message (its type's name when it has none), cut at
+    ``MAX_LINE_CHARS``: what a one-line report prints."""
     text = str(error)
-    return text.splitlines()[0] if text.strip() else type(error).__name__
+    line = text.splitlines()[0] if text.strip() else type(error).__name__
+    if len(line) > MAX_LINE_CHARS:
+        line = f"{line[:MAX_LINE_CHARS]}... (cut: {len(line)} characters)"
+    return line
