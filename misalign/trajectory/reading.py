@@ -152,6 +152,20 @@ class _Rows:
     cells: list[list[str]]
 
 
+def _check_regular_file(path: Path, name: str) -> None:
+    """A recording is a regular file: a directory, a FIFO (whose read would wait for a
+    writer forever) or a device is refused before it is opened."""
+    import stat
+    try:
+        mode = path.stat().st_mode
+    except OSError as error:
+        raise TrajectoryError(f"{name}: cannot read: {error.strerror or error}") from None
+    if not stat.S_ISREG(mode):
+        kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode)
+                else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "not a file")
+        raise TrajectoryError(f"{name}: is {kind}, not a recording file")
+
+
 def _read_rows(path: Path, name: str):
     """(header cells, rows, OpenSim inDegrees: True/False/None, or "csv")."""
     try:
@@ -372,6 +386,7 @@ def read_recording(path: Path, name: str, *, columns, a4_mm, sensor_origin_mm,
     """
     mapping = _validated_mapping(columns)
     path = Path(path)
+    _check_regular_file(path, name)
     if columnar_candidate(path):
         from misalign.trajectory.columnar import ColumnarUnavailable, columnar_columns
         try:

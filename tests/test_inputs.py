@@ -1,0 +1,33 @@
+"""Inputs that are not recording files are refused in one line before they are opened:
+a directory, a FIFO with no writer (reading it would wait forever), a device."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.parametrize("kind", ["directory", "fifo", "device"])
+def test_a_recording_that_is_not_a_file_is_one_line_exit_2(tmp_path, kind):
+    if kind == "directory":
+        path = tmp_path / "recording.csv"
+        path.mkdir()
+    elif kind == "fifo":
+        path = tmp_path / "recording.csv"
+        os.mkfifo(path)
+    else:
+        path = "/dev/zero"
+    out = tmp_path / "out"
+    # A subprocess, so that a regression (a read of the FIFO) fails on the timeout
+    # instead of hanging the suite; the timeout is far above the command's start-up.
+    result = subprocess.run([sys.executable, "-m", "misalign.study", "--design", "fixed_axis",
+                             "--trajectory", str(path), "--out", str(out)],
+                            capture_output=True, text=True, timeout=600)
+    lines = [line for line in result.stderr.splitlines() if ": note:" not in line]
+    expected = {"directory": "a directory", "fifo": "a FIFO", "device": "a device"}[kind]
+    assert result.returncode == 2 and len(lines) == 1, result.stderr
+    assert f"is {expected}, not a recording file" in lines[0]
+    assert not out.exists()
