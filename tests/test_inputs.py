@@ -31,3 +31,25 @@ def test_a_recording_that_is_not_a_file_is_one_line_exit_2(tmp_path, kind):
     assert result.returncode == 2 and len(lines) == 1, result.stderr
     assert f"is {expected}, not a recording file" in lines[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("flag", ["--config", "--study"])
+@pytest.mark.parametrize("kind", ["directory", "fifo", "deep"])
+def test_a_settings_or_study_file_that_is_not_one_is_one_line_exit_2(tmp_path, flag, kind):
+    path = tmp_path / "settings.toml"
+    if kind == "directory":
+        path.mkdir()
+    elif kind == "fifo":
+        os.mkfifo(path)
+    else:
+        # TOML nested 100,000 deep: Python's parser recurses (RecursionError).
+        path.write_text("a = " + "[" * 100_000 + "]" * 100_000 + "\n")
+    argv = [flag, str(path)] + (["--design", "fixed_axis"] if flag == "--config" else [])
+    result = subprocess.run([sys.executable, "-m", "misalign.study", *argv,
+                             "--out", str(tmp_path / "out")],
+                            capture_output=True, text=True, timeout=600)
+    lines = [line for line in result.stderr.splitlines() if ": note:" not in line]
+    expected = {"directory": "is a directory, not a", "fifo": "is a FIFO, not a",
+                "deep": "nested too deeply"}[kind]
+    assert result.returncode == 2 and len(lines) == 1 and expected in lines[0], result.stderr
+    assert not (tmp_path / "out").exists()

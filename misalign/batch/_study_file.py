@@ -73,6 +73,7 @@ from misalign.batch._study_specs import (  # noqa: F401
 )
 from misalign.settings._study import SettingsError, StudySettings, build_fields
 from misalign.util._errors import one_line
+from misalign.util._files import not_a_regular_file
 
 
 @dataclass(frozen=True)
@@ -239,6 +240,9 @@ def load_study_file(path) -> StudyFile:
     """Read and validate a study file; SettingsError (one line) for anything wrong."""
     path = Path(path)
     try:
+        kind = not_a_regular_file(path)
+        if kind:
+            raise SettingsError(f"{path}: is {kind}, not a study file")
         data = path.read_bytes()
     except FileNotFoundError:
         raise SettingsError(f"{path}: no such study file") from None
@@ -246,6 +250,8 @@ def load_study_file(path) -> StudyFile:
         raise SettingsError(f"{path}: cannot be read ({error.strerror})") from None
     try:
         table = tomllib.loads(data.decode("utf-8"))
+    except RecursionError:
+        raise SettingsError(f"{path}: not valid TOML (nested too deeply)") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise SettingsError(f"{path}: not valid TOML ({one_line(error)})") from None
     return parse_study(table, path, hashlib.sha256(data).hexdigest())

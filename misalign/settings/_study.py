@@ -39,6 +39,7 @@ from misalign.settings._parts import (  # noqa: F401
 from misalign.settings._ranges import bounded, range_violation
 from misalign.settings._recording import RecordingSettings, validate_recording
 from misalign.util._errors import one_line
+from misalign.util._files import not_a_regular_file
 
 
 @dataclass(frozen=True)
@@ -336,10 +337,15 @@ def load_settings(path) -> StudySettings:
     StudySettings."""
     path = Path(path)
     try:
+        kind = not_a_regular_file(path)
+        if kind:
+            raise SettingsError(f"{path}: is {kind}, not a settings file")
         with path.open("rb") as stream:
             table = tomllib.load(stream)
     except FileNotFoundError:
         raise SettingsError(f"{path}: no such settings file") from None
+    except RecursionError:
+        raise SettingsError(f"{path}: not valid TOML (nested too deeply)") from None
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         # A binary file fails in the decoder, not the parser: name the file either way.
         raise SettingsError(f"{path}: not valid TOML ({one_line(error)})") from None

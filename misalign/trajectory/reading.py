@@ -37,6 +37,7 @@ from misalign.trajectory.times import (
     _parse_time,
 )
 from misalign.trajectory.units import _DECIMAL_CONTEXT, _radians_from_degrees_decimal
+from misalign.util._files import not_a_regular_file
 from misalign.wrist import _chain as wrist
 
 __all__ = ["RecordedSeries", "read_recording", "parse_column_mapping", "CANONICAL_COLUMNS",
@@ -150,20 +151,6 @@ def _resolve_columns(name, header_cells, mapping):
 class _Rows:
     line_numbers: list[int]
     cells: list[list[str]]
-
-
-def _check_regular_file(path: Path, name: str) -> None:
-    """A recording is a regular file: a directory, a FIFO (whose read would wait for a
-    writer forever) or a device is refused before it is opened."""
-    import stat
-    try:
-        mode = path.stat().st_mode
-    except OSError as error:
-        raise TrajectoryError(f"{name}: cannot read: {error.strerror or error}") from None
-    if not stat.S_ISREG(mode):
-        kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode)
-                else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "not a file")
-        raise TrajectoryError(f"{name}: is {kind}, not a recording file")
 
 
 def _read_rows(path: Path, name: str):
@@ -386,7 +373,12 @@ def read_recording(path: Path, name: str, *, columns, a4_mm, sensor_origin_mm,
     """
     mapping = _validated_mapping(columns)
     path = Path(path)
-    _check_regular_file(path, name)
+    try:
+        kind = not_a_regular_file(path)
+    except OSError as error:
+        raise TrajectoryError(f"{name}: cannot read: {error.strerror or error}") from None
+    if kind:
+        raise TrajectoryError(f"{name}: is {kind}, not a recording file")
     if columnar_candidate(path):
         from misalign.trajectory.columnar import ColumnarUnavailable, columnar_columns
         try:

@@ -90,3 +90,20 @@ def csv_cell(value) -> str:
     if isinstance(value, float):
         return repr(value)
     return str(value)
+
+
+def not_a_regular_file(path) -> str | None:
+    """What ``path`` is when it is not a regular file ("a directory", "a FIFO", "a
+    device", "not a file"), else None; OSError when it cannot be looked at. An input is
+    checked before it is opened: reading a FIFO with no writer waits forever."""
+    import stat
+    mode = os.stat(path).st_mode
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return "a directory"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a file"
