@@ -118,3 +118,27 @@ def test_a_selection_is_parsed_once_from_the_settings_names():
     assert listed.designs == ("passive_slider", "fixed_axis") and listed.all_d2_models
     with pytest.raises(StudyError, match="unknown design wobbly"):
         Selection.of(dataclasses.replace(StudySettings(), design="fixed_axis,wobbly"))
+
+
+def test_a_design_table_read_by_the_settings_layer_alone_is_built_when_used(tmp_path):
+    """misalign.settings.load_settings knows no designs: its [design.<name>] tables stay
+    as the file gave them until a design asks for its parameters, which builds and
+    checks them as misalign.plant.validate_settings does."""
+    import dataclasses
+
+    from misalign.plant import validate_settings
+    from misalign.plant.designs import design_by_name
+    from misalign.settings import SettingsError, load_settings
+    path = tmp_path / "settings.toml"
+    path.write_text("[design.fixed_axis]\nbase_mass_kg = 0.5\n")
+    raw = load_settings(path)
+    design = design_by_name("fixed_axis")
+    built = validate_settings(raw)
+    assert raw.parameters_of(design) == built.parameters_of(design)
+    assert raw.parameters_of(design).base_mass_kg == 0.5
+    # As the file gave it until built (dataclasses.asdict rebuilds the table).
+    assert raw.to_dict()["design_parameters"] == {"fixed_axis": {"base_mass_kg": 0.5}}
+    path.write_text("[design.fixed_axis]\nbase_mass_kg = 500.0\n")
+    with pytest.raises(SettingsError, match="base_mass_kg"):
+        load_settings(path).parameters_of(design)
+    assert dataclasses.replace(raw, seed=3).parameters_of(design).base_mass_kg == 0.5

@@ -404,9 +404,10 @@ def test_a_non_finite_result_is_refused_not_written():
     the time of its first non-finite sample."""
     import dataclasses
 
+    from misalign.levels import refuse_non_finite as _refuse_non_finite
     from misalign.levels._case import EvaluationError
     from misalign.levels._readout import StrapLoads
-    from misalign.runs._runner import _refuse_non_finite, run_study
+    from misalign.runs._runner import run_study
     from misalign.settings._study import StudySettings
     run = run_study(StudySettings(design="fixed_axis"))[0]
     force = np.array(run.loads.hand.force_n)

@@ -104,13 +104,13 @@ class D2Domain:
         lo = np.asarray(rud_lo_deg, dtype=float).reshape(-1)
         hi = np.asarray(rud_hi_deg, dtype=float).reshape(-1)
         if not (fe.size == lo.size == hi.size) or fe.size < 2:
-            raise ValueError("D2Domain needs >= 2 FE nodes and one RUD interval per node")
+            raise InputError("D2Domain needs >= 2 FE nodes and one RUD interval per node")
         if not (np.all(np.isfinite(fe)) and np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-            raise ValueError("D2Domain nodes must be finite")
+            raise InputError("D2Domain nodes must be finite")
         if np.any(np.diff(fe) <= 0):
-            raise ValueError("D2Domain FE nodes must increase strictly")
+            raise InputError("D2Domain FE nodes must increase strictly")
         if np.any(hi - lo < _MIN_SLICE_WIDTH_DEG):
-            raise ValueError("D2Domain needs rud_lo < rud_hi at every FE node")
+            raise InputError("D2Domain needs rud_lo < rud_hi at every FE node")
         self.fe_deg, self.rud_lo_deg, self.rud_hi_deg = fe, lo, hi
         for a in (fe, lo, hi):
             a.setflags(write=False)

@@ -148,13 +148,17 @@ def run_case(settings: StudySettings, design, trajectory: Trajectory, *, d2_mode
     try:
         case = prepare_case(design, settings, motion, d2_model=d2_model, centre_mm=centre_mm,
                             objective=tuning_objective(settings, motion, settings.level))
+        # Checked for finite results after the design's notes are told, as they explain
+        # what a refused result came from.
         result = evaluate_case(case, settings.level, fallback=fallback,
-                               segments=trajectory.segments, report=report)
+                               segments=trajectory.segments, report=report,
+                               check_finite=False)
     except LevelError as error:
         raise StudyError(str(error)) from None
     if report is not None:
         for note in case.preparation.notes:
             report(note)
+    refuse_non_finite(design, result.level, motion, result.loads, result.metrics)
     d2_facts = {}
     if motion.d2_evaluation is not None:
         d2_facts = {"domain": motion.d2_evaluation.summary(),
@@ -335,6 +339,3 @@ def format_metrics(run: StudyRun) -> str:
 # trouble); anything else is a bug and keeps its traceback.
 INPUT_ERRORS = (InputError, EvaluationError)
 
-
-# The check moved to the one case pipeline; this name is what older callers import.
-_refuse_non_finite = refuse_non_finite

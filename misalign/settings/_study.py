@@ -133,8 +133,17 @@ class StudySettings:
         return record
 
     def parameters_of(self, design):
-        """The parameters of a design: its table, or its defaults."""
-        return self.design_parameters.get(design.name) or design.default_parameters()
+        """The parameters of a design: its table (a file's ``[design.<name>]`` table is
+        built into ``design.Parameters`` here, checked field by field and range by
+        range, when ``misalign.plant.validate_settings`` has not built it yet), or its
+        defaults."""
+        parameters = self.design_parameters.get(design.name)
+        if isinstance(parameters, DesignTable):
+            parameters = build_fields(design.Parameters, parameters, parameters.where)
+            violation = range_violation(parameters, prefix=f"design.{design.name}.")
+            if violation:
+                raise SettingsError(f"settings: {violation}")
+        return parameters or design.default_parameters()
 
     @property
     def drive(self):
@@ -205,7 +214,8 @@ class DesignTable(dict):
     checks the name against the registry and builds the design's own parameters from it
     (``build_fields``)."""
 
-    def __init__(self, table, where):
+    def __init__(self, table=(), where="settings"):
+        # The defaults let dataclasses.asdict rebuild one from its items.
         super().__init__(table)
         self.where = where
 
