@@ -33,6 +33,8 @@ def test_a_recording_that_is_not_a_file_is_one_line_exit_2(tmp_path, kind):
     assert not out.exists()
 
 
+# Slow: six subprocesses; the recording's cases above keep the check in the fast loop.
+@pytest.mark.slow
 @pytest.mark.parametrize("flag", ["--config", "--study"])
 @pytest.mark.parametrize("kind", ["directory", "fifo", "deep"])
 def test_a_settings_or_study_file_that_is_not_one_is_one_line_exit_2(tmp_path, flag, kind):
