@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from conftest import run_study_command as run_captured
 
-from misalign.runs._report import OUTPUT_MARKER
+from misalign.runs._output import OUTPUT_MARKER
 from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory
 
 ALL_DESIGNS = ("fixed_axis", "fixed_axis_tuned", "passive_slider", "floating_cuff",

@@ -62,8 +62,8 @@ def test_every_library_error_class_is_an_input_error():
     from misalign.batch._optimise import OptimisationError
     from misalign.d2 import D2DomainError, D2FitError, D2ImplausibleError, D2PoleError
     from misalign.levels._case import LevelError
+    from misalign.runs._output import OutputError
     from misalign.runs._recording import StudyError
-    from misalign.runs._report import OutputError
     from misalign.settings import SettingsError
     from misalign.trajectory import TrajectoryError
     from misalign.viewer._network import ViewError

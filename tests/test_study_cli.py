@@ -16,7 +16,7 @@ from conftest import run_study_command as run_captured
 
 from misalign.plant._settings import load_settings
 from misalign.plant.designs import DESIGNS
-from misalign.runs._report import OUTPUT_MARKER
+from misalign.runs._output import OUTPUT_MARKER
 from misalign.settings._study import StudySettings
 from misalign.study import main
 from misalign.trajectory.protocol import ProtocolSettings, protocol_trajectory

@@ -60,7 +60,6 @@ class CaseCaches:
 class StudyContext:
     """What every case of a study shares; scattered once to the workers."""
 
-    key: str                   # the study's fingerprint (keys the per-process caches)
     settings: object           # base StudySettings
     level: str
     trajectories: TrajectorySpec

@@ -23,7 +23,7 @@ import io
 import json
 from pathlib import Path
 
-from misalign.runs._report import OUTPUT_MARKER, OutputError
+from misalign.runs._output import OUTPUT_MARKER, OutputError
 from misalign.util._files import atomic_output, atomic_write_text, csv_cell
 
 JOURNAL = "journal"
@@ -35,10 +35,10 @@ def check_study_directory(out_dir, fingerprint) -> bool:
     this study's journal (a resume)."""
     out_dir = Path(out_dir)
     if out_dir.is_symlink() or (out_dir.exists() and not out_dir.is_dir()):
-        from misalign.runs._report import check_output_directory
+        from misalign.runs._output import check_output_directory
         check_output_directory(out_dir)  # refuses it, naming why
     if not out_dir.is_dir() or not any(out_dir.iterdir()):
-        from misalign.runs._report import check_output_directory
+        from misalign.runs._output import check_output_directory
         check_output_directory(out_dir)
         return False
     recorded = out_dir / STUDY_JSON

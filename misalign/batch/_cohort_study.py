@@ -99,7 +99,7 @@ def check_cases_can_run(study: StudyFile, context: StudyContext, subjects):
 
 
 def study_context(study: StudyFile, recordings) -> StudyContext:
-    return StudyContext(key=study.fingerprint(), settings=study.settings, level=study.level,
+    return StudyContext(settings=study.settings, level=study.level,
                         trajectories=study.trajectories, recordings=recordings,
                         study_seed=study.seed, versions=versions(),
                         swept_paths=tuple(axis.path for axis in study.sweep))

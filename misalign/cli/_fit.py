@@ -37,15 +37,7 @@ import sys
 from pathlib import Path
 
 from misalign.cli._common import OneLineErrorParser
-from misalign.cli._fit_run import (  # noqa: F401
-    COLUMN_RANGES,
-    MIN_SAMPLES,
-    MIN_SPAN_DEG,
-    _read_csv,
-    _synthetic_subjects,
-    format_report,
-    run,
-)
+from misalign.cli._fit_run import _read_csv, format_report, run  # noqa: F401  (_read_csv: misalign.fit)
 from misalign.trajectory import cohort as cohort_module
 from misalign.util._errors import InputError, one_line
 from misalign.util._files import atomic_write_text

@@ -10,12 +10,11 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from misalign.settings._ranges import range_violation
 from misalign.settings._study import (
     DesignTable,
     SettingsError,
     StudySettings,
-    build_fields,
+    build_design_parameters,
     validate,
 )
 from misalign.settings._study import load_settings as _load_raw_settings
@@ -40,11 +39,8 @@ def validate_settings(settings: StudySettings, where: str = "settings") -> Study
             if name not in DESIGNS:
                 raise SettingsError(f"{parameters.where}: unknown design "
                                     f"(known: {', '.join(DESIGNS)})")
-            parameters = build_fields(DESIGNS[name].Parameters, parameters,
-                                      parameters.where)
-            violation = range_violation(parameters, prefix=f"design.{name}.")
-            if violation:
-                raise SettingsError(f"{where}: {violation}")
+            parameters = build_design_parameters(DESIGNS[name].Parameters, parameters,
+                                                 name, where)
         built[name] = parameters
     if built != settings.design_parameters or any(
             isinstance(p, DesignTable) for p in settings.design_parameters.values()):

@@ -42,7 +42,7 @@ from pydrake.multibody.tree import (
     RevoluteJoint,
 )
 
-from misalign.plant._frames import R_BodyCuff, cuff_pose  # noqa: F401  (re-exported)
+from misalign.plant._frames import cuff_pose
 from misalign.settings._study import MOUNTS
 from misalign.util._errors import InputError
 

@@ -14,12 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from misalign.levels._metrics import cuff_pressure_kpa, cuff_shear_kpa, joint_units
-from misalign.runs._output import (  # noqa: F401  (re-exported)
-    OUTPUT_MARKER,
-    OutputError,
-    check_output_directory,
-    replace_directory,
-)
 from misalign.runs._strap_plot import AXES, plot_strap_loads
 
 

@@ -36,12 +36,7 @@ from misalign.levels._segments import recording_columns, with_segment_rates
 from misalign.plant._settings import validate_settings
 from misalign.plant.designs import design_by_name
 from misalign.runs._recording import StudyError, load_study_trajectory
-from misalign.runs._selection import (  # noqa: F401
-    Selection,
-    selected_d2_models,
-    selected_designs,
-    selected_humans,
-)
+from misalign.runs._selection import Selection
 from misalign.settings._study import StudySettings
 from misalign.trajectory import Trajectory
 from misalign.trajectory.motion import WristMotion, wrist_motion

@@ -55,20 +55,3 @@ class Selection:
         """More than one case, or every d2 model asked for."""
         return (len(self.designs) > 1 or len(self.humans) > 1 or len(self.d2_models) > 1
                 or self.all_d2_models)
-
-
-def selected_designs(selection: str) -> list[str]:
-    """Design names from "all", a name, or a comma list (order kept, no repeats)."""
-    from misalign.plant.designs import DESIGNS
-    return list(_names(selection, DESIGNS, "design"))
-
-
-def selected_humans(selection: str) -> list[str]:
-    """Human model names from "all", a name, or a comma list (order kept, no repeats)."""
-    from misalign.plant.humans import HUMANS
-    return list(_names(selection, HUMANS, "human model"))
-
-
-def selected_d2_models(selection: str) -> list[str]:
-    """d2 model names (or fit files) from "all", a name, or a comma list."""
-    return list(_d2_names(selection))

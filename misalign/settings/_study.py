@@ -139,10 +139,7 @@ class StudySettings:
         defaults."""
         parameters = self.design_parameters.get(design.name)
         if isinstance(parameters, DesignTable):
-            parameters = build_fields(design.Parameters, parameters, parameters.where)
-            violation = range_violation(parameters, prefix=f"design.{design.name}.")
-            if violation:
-                raise SettingsError(f"settings: {violation}")
+            parameters = build_design_parameters(design.Parameters, parameters, design.name)
         return parameters or design.default_parameters()
 
     @property
@@ -238,6 +235,17 @@ def _design_tables(value, where):
             raise SettingsError(f"{where}: design.{key} must be a table")
         parameters[key] = DesignTable(table, f"{where} [design.{key}]")
     return name, parameters
+
+
+def build_design_parameters(parameters_cls, table: DesignTable, name: str,
+                            where: str = "settings"):
+    """A ``[design.<name>]`` table built into the design's ``Parameters``, each field
+    checked against its type and range (SettingsError naming ``where`` and the field)."""
+    parameters = build_fields(parameters_cls, table, table.where)
+    violation = range_violation(parameters, prefix=f"design.{name}.")
+    if violation:
+        raise SettingsError(f"{where}: {violation}")
+    return parameters
 
 
 def build_fields(cls, table, where):
