@@ -55,7 +55,10 @@ RENDER = (400, 640)
 # A page that is playing back animates every virtual frame, which SwiftShader makes
 # slow: a small window and a short virtual time budget (enough to load and draw,
 # measured ~7 s wall) instead of the still-frame defaults (~60 s wall otherwise).
-PLAYBACK_SHOT = dict(window=(640, 400), budget_ms=800)
+# The wall-clock timeout only catches a hung browser (a SwiftShader launch sometimes
+# hangs; the library retries it once): ~7 s on a quiet machine, so 90 s leaves room
+# for a loaded one, and three launches for two hangs in a row (seen once with 40 s x 2).
+PLAYBACK_SHOT = dict(window=(640, 400), budget_ms=800, timeout_s=90.0, attempts=3)
 # Under SwiftShader a playing page sometimes has not drawn its first frame when the
 # virtual time runs out; longer budgets are tried before the test gives up.
 PLAYBACK_BUDGETS_MS = (800, 1600, 3200)
