@@ -291,7 +291,9 @@ def simulate(case: StudyCase, *, check_stability=True, report=None) -> PlantTraj
     _drive(builder, simulated, path, inertias)
     patch_bushings = []
     if case.tree.patch_slots:
-        _, patch_bushings = patch_forces_for(builder, plant, probe, case, time_step_s, patch_state)
+        _, patch_bushings = patch_forces_for(
+            builder, plant, probe, case, sample_period_s, patch_state
+        )
     diagram = builder.Build()
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()

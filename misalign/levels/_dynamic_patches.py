@@ -1,6 +1,7 @@
 """The straps' contact patches in Drake's Simulator: a LeafSystem that applies each
 patch's wrench to the limb and the exo, stepping the patches' stick-slip state at every
-time step of the plant (misalign.plant.straps._patch).
+sample of the motion (misalign.plant.straps._patch), as the other levels and the
+compiled stepper do: a patch's law is then the same whatever the plant's time step.
 
 Each patch strap's bushing stays in the plant with its damping only (its stiffness is
 zeroed in the simulated context): the patch carries the strap's elasticity, pressure and
@@ -26,7 +27,7 @@ class PatchForces(LeafSystem):
     """Input: the plant's body poses; output: the patches' spatial forces on the bodies;
     discrete state: every element's anchor (3) and regime (1)."""
 
-    def __init__(self, plant, context, tree, bushings, time_step_s, state):
+    def __init__(self, plant, context, tree, bushings, sample_period_s, state):
         super().__init__()
         self._patches = tree.patches
         self._straps = []
@@ -52,7 +53,7 @@ class PatchForces(LeafSystem):
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._forces,
         )
-        self.DeclarePeriodicDiscreteUpdateEvent(time_step_s, 0.0, self._commit)
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period_s, 0.0, self._commit)
 
     @property
     def poses_input(self):
@@ -128,12 +129,14 @@ def stiffen_for_the_step_limit(case, context):
         bushing.SetTorqueStiffnessConstants(context, np.array(k_rpy))
 
 
-def patch_forces_for(builder, plant, context, case, time_step_s, state):
+def patch_forces_for(builder, plant, context, case, sample_period_s, state):
     """Add the PatchForces of the case's patch straps to a diagram of ``plant`` (built from
     the case's models, ``context`` configured): their bushings keep only their damping,
     the system is wired between the plant's poses and its applied forces."""
     bushings = [plant.get_force_element(index) for index in patch_bushing_indices(case)]
-    forces = builder.AddSystem(PatchForces(plant, context, case.tree, bushings, time_step_s, state))
+    forces = builder.AddSystem(
+        PatchForces(plant, context, case.tree, bushings, sample_period_s, state)
+    )
     builder.Connect(plant.get_body_poses_output_port(), forces.poses_input)
     builder.Connect(forces.get_output_port(), plant.get_applied_spatial_force_input_port())
     return forces, bushings

@@ -188,9 +188,17 @@ def _block_generalized(v, start, count, with_velocity, tree, frames, bushings, i
     and moment arrays end up holding each body's subtree load about the world origin.
     Only the velocities ``wanted`` (a boolean per velocity) are computed; the others
     hold the joint damping term alone."""
-    # Long: gravity, bushings, joint damping and the backward pass over the subtree
-    # loads in one compiled loop sharing the workspace; splits cost first-run compiles.
-    (parent, joint_type, joint_q, joint_v, axis, R_PF, p_PF, R_MB, p_MB, fixed, plain) = tree
+    _block_loads(start, count, with_velocity, tree, frames, bushings, inertia, gravity, work)
+    _block_project(v, start, count, with_velocity, tree, joint_damping, work, out, out_start,
+                   wanted)  # fmt: skip
+
+
+@fast
+def _block_loads(start, count, with_velocity, tree, frames, bushings, inertia, gravity, work):
+    """Each body's own load (gravity, bushings) as a force and a moment about the world
+    origin into the workspace's force and moment arrays (``_block_project`` sums and
+    projects them; the dynamic stepper adds the bodies' inertial loads in between)."""
+    parent = tree[0]
     mass, com = inertia
     bushing_A, bushing_C, patch_of = bushings[0], bushings[1], bushings[3]
     frame_body = frames[0]
@@ -229,7 +237,17 @@ def _block_generalized(v, start, count, with_velocity, tree, frames, bushings, i
                 MB[body_C, s, j] += m_W[j]
                 FB[body_A, s, j] -= f_W[j]
                 MB[body_A, s, j] -= m_W[j]
-    # Subtree sums, leaves first (topological order reversed).
+
+
+@fast
+def _block_project(v, start, count, with_velocity, tree, joint_damping, work, out, out_start,
+                   wanted):  # fmt: skip
+    """Subtree sums of the bodies' loads in the workspace, leaves first (topological
+    order reversed), projected on each joint's velocities into ``out[out_start + s]``,
+    with the joint damping term."""
+    (parent, joint_type, joint_q, joint_v, axis, R_PF, p_PF, R_MB, p_MB, fixed, plain) = tree
+    XB, FB, MB = work[0], work[4], work[5]
+    nb = parent.shape[0]
     for b in range(nb - 1, -1, -1):
         P = parent[b]
         if P >= 0:

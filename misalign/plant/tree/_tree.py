@@ -11,7 +11,7 @@ sample; ``misalign.levels._oracle`` checks them against Drake's own per-sample e
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.multibody.tree import BodyIndex, ForceElementIndex, LinearBushingRollPitchYaw
@@ -55,6 +55,9 @@ class KinematicTree:
     patch_specs: tuple = ()
     patches: tuple = ()
     patch_slots: tuple = ()
+    # (bodies, 3, 3) rotational inertia about each body's centre of mass, in its frame:
+    # what the dynamic stepper needs beyond the statics' masses and centres.
+    rotational_inertia: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
 
     def frame(self, frame) -> int:
         return self.frame_slots[frame.index()]
@@ -78,7 +81,7 @@ def kinematic_tree(system, context, patches=None) -> KinematicTree:
     from misalign.plant.straps._patch import patch_arrays
 
     plant = system.plant
-    slots, tree, inertia = _bodies(plant, context)
+    slots, tree, inertia, rotational = _bodies(plant, context)
     bushing_elements = _computed_force_elements(plant)
     frames, frame_slots = _frames(system, context, slots, bushing_elements)
     bushing_slots = {e.index(): k for k, e in enumerate(bushing_elements)}
@@ -103,6 +106,7 @@ def kinematic_tree(system, context, patches=None) -> KinematicTree:
         patches=patch_arrays(specs),
         patch_slots=patch_slots,
         inertia=inertia,
+        rotational_inertia=rotational,
         joint_damping=_joint_damping(plant, context),
         gravity=np.array(plant.gravity_field().gravity_vector(), dtype=float),
         nq=plant.num_positions(),
@@ -137,8 +141,9 @@ def _computed_force_elements(plant):
 
 
 def _bodies(plant, context):
-    """(body slots, the tree's arrays, (mass, com)): bodies ordered by depth, so a
-    parent's slot always comes before its children's."""
+    """(body slots, the tree's arrays, (mass, com), rotational inertia about the centre
+    of mass): bodies ordered by depth, so a parent's slot always comes before its
+    children's."""
     world = plant.world_body().index()
     inboard = {}
     for index in plant.GetJointIndices():
@@ -169,6 +174,7 @@ def _bodies(plant, context):
     p_MB = np.empty((nb, 3))
     mass = np.empty(nb)
     com = np.empty((nb, 3))
+    rotational = np.empty((nb, 3, 3))
     fixed = np.zeros(nb, dtype=np.bool_)
     plain = np.zeros(nb, dtype=np.int64)
     for k, b in enumerate(bodies):
@@ -203,8 +209,13 @@ def _bodies(plant, context):
         inertia = plant.get_body(b).CalcSpatialInertiaInBodyFrame(context)
         mass[k] = inertia.get_mass()
         com[k] = inertia.get_com()
+        c = com[k]
+        # About Bo to about the centre of mass (parallel axes).
+        rotational[k] = inertia.CalcRotationalInertia().CopyToFullMatrix3() - mass[k] * (
+            np.dot(c, c) * np.eye(3) - np.outer(c, c)
+        )
     tree = (parent, joint_type, joint_q, joint_v, axis, R_PF, p_PF, R_MB, p_MB, fixed, plain)
-    return slots, tree, (mass, com)
+    return slots, tree, (mass, com), rotational
 
 
 def _frames(system, context, slots, bushing_elements):

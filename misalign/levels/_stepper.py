@@ -1,0 +1,314 @@
+"""Dynamic level on the compiled tree: an implicit stepper with its error estimated.
+
+``step_dynamics(case)`` runs the compiled stepper of ``misalign.plant.tree._dynamics``
+over the motion: the prescribed coordinates exactly on their cubic Hermite path, the
+passive ones by BDF2 implicit in gravity, the straps (bushings or contact patches),
+joint damping, inertia and Coulomb friction (stick and slip). The passive degrees of
+freedom start at rest on the straps (the quasi-static balance at the first sample), as
+on Drake's path (``misalign.levels._dynamic``, ``engine = "drake"``), which stays the
+oracle.
+
+The step: ``time_step_s`` when given, else the sample interval divided into the fewest
+equal steps of at most ``MAX_STEP_S``. Its error is then estimated, not assumed: the
+window of ``ERROR_WINDOW_S`` around the hand strap's peak force is stepped again from
+the nearest checkpoint at the step and at half of it, and the difference, scaled for a
+second-order method (4/3 of it), is the estimate in force and in displacement. Without
+a requested step, a run whose estimate exceeds ``ERROR_TOLERANCE_N`` or
+``ERROR_TOLERANCE_M`` is run again at half the step, up to ``MAX_HALVINGS`` times.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from misalign.levels._case import EvaluationError, PlantTrajectory, StudyCase
+from misalign.levels._quasistatic import (
+    MOMENT_SCALE_M,
+    passive_layout,
+    rest_at_start,
+)
+from misalign.plant.tree._dynamics import dynamic_rollout
+
+# The largest default step: the shipped trials' 100 Hz sample interval.
+MAX_STEP_S = 0.01
+# The estimate's acceptance at the peak: 0.02 N and 2 micrometres, well inside what a
+# strap's comfort or a design's ranking could notice (tenths of a newton, millimetres).
+ERROR_TOLERANCE_N = 0.02
+ERROR_TOLERANCE_M = 2e-6
+MAX_HALVINGS = 4
+ERROR_WINDOW_S = 0.5
+# Newton on each step: converged below a millionth of a newton (moments over the
+# quasi-static level's lever), as the quasi-static balance: a few nanometres of a strap.
+TOLERANCE_N = 1e-6
+MAX_ITERATIONS = 40
+# Finite-difference step of the Jacobian in the unknown velocities (m/s, rad/s).
+VELOCITY_STEP = 1e-6
+# Friction and patch states are kept every this many samples for the error's window.
+CHECKPOINT_SAMPLES = 50
+BDF_ORDER = 2
+
+
+def prescribed_columns(case: StudyCase):
+    """(position columns, velocity columns, (N, np) positions, (N, np) rates) of the
+    prescribed coordinates: the human's joints, then the driven motors."""
+    system = case.system
+    joints = tuple(system.human_joints) + tuple(system.driven_joints)
+    q, v = case.prescribed_states()
+    p_columns = np.array([j.position_start() for j in joints], dtype=np.int64)
+    v_columns = np.array([j.velocity_start() for j in joints], dtype=np.int64)
+    return (
+        p_columns,
+        v_columns,
+        np.ascontiguousarray(q[:, p_columns]),
+        np.ascontiguousarray(v[:, v_columns]),
+    ), q, v
+
+
+def steps_per_sample(time_s, time_step_s: float | None) -> int:
+    """The number of equal steps in the longest sample interval: at most ``time_step_s``
+    (or MAX_STEP_S) each."""
+    longest = float(np.max(np.diff(time_s))) if len(time_s) > 1 else MAX_STEP_S
+    step = MAX_STEP_S if time_step_s is None else float(time_step_s)
+    return max(1, math.ceil(longest / step - 1e-9))
+
+
+class _Rollout:
+    """One case's arrays for the kernel, and the runs over them."""
+
+    def __init__(self, case: StudyCase):
+        self.case = case
+        tree = case.tree
+        self.prescribed, q, v = prescribed_columns(case)
+        kinds, q_starts, v_starts, friction, _ = passive_layout(case)
+        self.layout = (kinds, q_starts, v_starts, friction)
+        initial, patch_state = rest_at_start(case)
+        self.initial_q = np.asarray(initial, dtype=float)
+        self.initial_v = v[0].copy()
+        for start, kind in zip(v_starts, kinds):
+            self.initial_v[start : start + (6 if kind == 3 else 1)] = 0.0
+        if tree.patch_slots:
+            self.anchors, self.regimes = patch_state
+        else:
+            from misalign.plant.straps._patch import initial_state
+
+            self.anchors, self.regimes = initial_state(tree.patches)
+        self.friction_start = np.where(friction > 0.0, 2, 0).astype(np.int64)
+        self.bushings = tree.bushings + (np.zeros((1, max(len(tree.bushing_slots), 1), 6)),)
+
+    def run(self, first, stop, steps, positions, velocities, friction_state, anchors, regimes,
+            checkpoints=None):  # fmt: skip
+        """Step samples first..stop-1 (positions[first], velocities[first] given);
+        returns (generalized, iterations, wrench, samples, pressure map, checkpoints)."""
+        from misalign.plant.straps._patch import NS
+
+        case, tree = self.case, self.case.tree
+        n, count = positions.shape[0], len(tree.patch_slots)
+        generalized = np.zeros((n, tree.nv))
+        iterations = np.zeros(n, dtype=np.int64)
+        wrench = np.zeros((n, count, 6))
+        samples = np.zeros((n, count, NS))
+        pressure_map = np.zeros(tree.patches[0].shape[:2])
+        every = CHECKPOINT_SAMPLES if checkpoints is None else 0
+        slots = max(1, -(-(stop - first) // CHECKPOINT_SAMPLES))
+        friction_out = np.zeros((slots, len(friction_state)), dtype=np.int64)
+        anchors_out = np.zeros((slots,) + anchors.shape)
+        regimes_out = np.zeros((slots,) + regimes.shape, dtype=np.int64)
+        failed = dynamic_rollout(
+            case.motion.time_s,
+            np.int64(steps),
+            np.int64(BDF_ORDER),
+            np.int64(first),
+            np.int64(stop),
+            positions,
+            velocities,
+            self.prescribed,
+            tree.tree,
+            tree.frames,
+            self.bushings,
+            tree.inertia,
+            tree.rotational_inertia,
+            tree.gravity,
+            tree.joint_damping,
+            self.layout,
+            MOMENT_SCALE_M,
+            TOLERANCE_N,
+            MAX_ITERATIONS,
+            VELOCITY_STEP,
+            generalized,
+            iterations,
+            friction_state,
+            tree.patches,
+            np.array(tree.patch_slots, dtype=np.int64),
+            anchors,
+            regimes,
+            wrench,
+            samples,
+            pressure_map,
+            np.int64(every),
+            friction_out,
+            anchors_out,
+            regimes_out,
+        )
+        if failed >= 0:
+            raise EvaluationError(
+                f"dynamic level (compiled) of {case.design.name}: the step to t = "
+                f"{case.motion.time_s[failed]:.3f} s did not converge within "
+                f"{MAX_ITERATIONS} Newton iterations (step "
+                f"{1e3 * self.step_s(steps):.3g} ms): lower time_step_s"
+            )
+        return generalized, iterations, wrench, samples, pressure_map, (
+            friction_out,
+            anchors_out,
+            regimes_out,
+        )
+
+    def step_s(self, steps: int) -> float:
+        time_s = self.case.motion.time_s
+        return float(np.max(np.diff(time_s))) / steps if len(time_s) > 1 else 0.0
+
+    def full(self, steps):
+        n = self.case.motion.samples
+        positions = np.zeros((n, self.case.tree.nq))
+        velocities = np.zeros((n, self.case.tree.nv))
+        positions[0], velocities[0] = self.initial_q, self.initial_v
+        friction_state = self.friction_start.copy()
+        anchors, regimes = self.anchors.copy(), self.regimes.copy()
+        outputs = self.run(0, n, steps, positions, velocities, friction_state, anchors,
+                           regimes)  # fmt: skip
+        return positions, velocities, outputs, (anchors, regimes)
+
+
+def _hand_strap(case: StudyCase, q, v, wrench):
+    """(|force| N, |displacement| m) of the hand strap at the states (one compiled pass,
+    the patches' wrenches given)."""
+    from misalign.plant.tree._patches import PatchPath
+    from misalign.plant.tree._tree import evaluate_states
+
+    tree = case.tree
+    path = None
+    if tree.patch_slots:
+        path = PatchPath(wrench, np.zeros((len(q), 1, 1)), np.zeros(1), np.zeros(1), np.zeros(1))
+    loads = evaluate_states(
+        tree,
+        q,
+        v,
+        [tree.bushing(case.system.hand_strap)],
+        velocities=[],
+        compiled=True,
+        patch_path=path,
+    )
+    return (
+        np.linalg.norm(loads.force[:, 0], axis=1),
+        np.linalg.norm(loads.displacement[:, 0], axis=1),
+    )
+
+
+def estimate_error(rollout: _Rollout, steps, positions, velocities, outputs):
+    """(force error N, displacement error m, (first, stop) samples): the hand strap's
+    largest difference over the window around its peak force between this step and half
+    of it, both from the same checkpoint, times 4/3 (second order)."""
+    case = rollout.case
+    time_s = case.motion.time_s
+    n = len(time_s)
+    if n < 3 or not len(rollout.layout[0]):
+        # Nothing passive: every state is the prescribed path's own, exact at any step.
+        return 0.0, 0.0, (0, n)
+    wrench = outputs[2]
+    force, _ = _hand_strap(case, positions, velocities, wrench)
+    peak = int(np.argmax(force))
+    period = float(np.median(np.diff(time_s)))
+    width = max(10, int(round(ERROR_WINDOW_S / period)))
+    start = max(0, peak - width // 2)
+    checkpoint = start // CHECKPOINT_SAMPLES
+    first = checkpoint * CHECKPOINT_SAMPLES
+    stop = min(n, max(peak + width // 2, first + width) + 1)
+    friction_cp, anchors_cp, regimes_cp = outputs[5]
+    runs = []
+    for factor in (1, 2):
+        q = positions.copy()
+        v = velocities.copy()
+        rollout_outputs = rollout.run(
+            first,
+            stop,
+            factor * steps,
+            q,
+            v,
+            friction_cp[checkpoint].copy(),
+            anchors_cp[checkpoint].copy(),
+            regimes_cp[checkpoint].copy(),
+            checkpoints=False,
+        )
+        runs.append(_hand_strap(case, q[first:stop], v[first:stop],
+                                rollout_outputs[2][first:stop]))  # fmt: skip
+    (f1, d1), (f2, d2) = runs
+    scale = 2.0**BDF_ORDER / (2.0**BDF_ORDER - 1.0)
+    return (
+        float(scale * np.max(np.abs(f1 - f2))),
+        float(scale * np.max(np.abs(d1 - d2))),
+        (first, stop),
+    )
+
+
+def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
+    """The dynamic level on the compiled tree (see the module docstring)."""
+    settings = case.settings
+    rollout = _Rollout(case)
+    requested = settings.time_step_s
+    steps = steps_per_sample(case.motion.time_s, requested)
+    halvings = 0
+    while True:
+        positions, velocities, outputs, patch_end = rollout.full(steps)
+        error_n, error_m, window = estimate_error(rollout, steps, positions, velocities, outputs)
+        within = error_n <= ERROR_TOLERANCE_N and error_m <= ERROR_TOLERANCE_M
+        if requested is not None or within or halvings == MAX_HALVINGS:
+            break
+        if report is not None:
+            report(
+                f"dynamic level, {case.design.name}: step {1e3 * rollout.step_s(steps):.3g} "
+                f"ms estimated {error_n:.3g} N / {1e6 * error_m:.3g} um off; halving it"
+            )
+        steps *= 2
+        halvings += 1
+    generalized, iterations, wrench, samples, pressure_map, _ = outputs
+    efforts = np.zeros((case.motion.samples, len(case.system.motor_joints)))
+    if case.system.drive == "driven":
+        # What the motors supply: the generalized force the rest leaves on their rows.
+        efforts = -generalized[:, case.motor_velocity_indices()]
+    patch_path = None
+    if case.tree.patch_slots:
+        from misalign.plant.tree._patches import PatchPath
+
+        patch_path = PatchPath(
+            wrench,
+            samples,
+            pressure_map,
+            patch_end[0],
+            patch_end[1],
+            start=(rollout.anchors.copy(), rollout.regimes.copy()),
+        )
+    step_s = rollout.step_s(steps)
+    return PlantTrajectory(
+        time_s=case.motion.time_s,
+        positions=positions,
+        velocities=velocities,
+        efforts=efforts,
+        level="dynamic",
+        patch_path=patch_path,
+        diagnostics={
+            "engine": "compiled",
+            "time_step_s": step_s,
+            "steps": int(steps * (case.motion.samples - 1)),
+            "step_requested": requested is not None,
+            "step_halvings": halvings,
+            "error_estimate_n": error_n,
+            "error_estimate_m": error_m,
+            "error_window_s": [
+                float(case.motion.time_s[window[0]]),
+                float(case.motion.time_s[window[1] - 1]),
+            ],
+            "error_within_tolerance": bool(within),
+            "residual_evaluations_mean": float(iterations.mean()),
+        },
+    )

@@ -1,0 +1,552 @@
+"""Compiled dynamic stepper over the passive degrees of freedom (numba).
+
+The prescribed coordinates (the human's joints, the driven motors) follow their cubic
+Hermite path exactly. The passive ones (a floating base, idle motors, a design's slides)
+obey M a = tau(q, v) - C(q, v) v with gravity, every strap (bushing or contact patch),
+joint damping and Coulomb friction. Each step is implicit in all of them: BDF2 (BDF1 on
+a first step) on the passive velocities v_{n+1},
+
+    q_{n+1} = 4/3 q_n - 1/3 q_{n-1} + 2/3 h v_{n+1},   a_{n+1} = (3 v_{n+1} - 4 v_n + v_{n-1}) / 2h
+
+(a floating joint's rotation by its increments in F, delta_{n+1} = delta_n / 3 + 2/3 h
+w_{n+1}), and Newton's method solves the passive rows of the equations of motion at
+t_{n+1}. Those rows come from d'Alembert: each body's inertial load, -m a_c and
+-(I_c alpha + w x I_c w), joins gravity and the straps before the same subtree sums and
+projections that give the statics (``misalign.plant.tree._kinematics``), so nothing of
+the mass matrix is written twice. Being implicit in the straps' stiffness and damping,
+the step is limited by the motion and the accuracy wanted, not by the light stages on
+stiff straps that an explicit step must resolve.
+
+Coulomb friction on 1-dof joints sticks (v = 0, the joint's load within the friction)
+or slides against the load; a contact patch's elements stick or slip by their own law
+(``misalign.plant.straps._patch``) as in the quasi-static balance: their state steps
+once per sample, so a patch's law is the same at every level and its discretisation
+never depends on the integrator's step (within a sample interval the elements slip from
+the last sample's anchors).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from misalign.plant.straps._patch import patch_summary
+from misalign.plant.tree._kinematics import (
+    FLOATING,
+    PRISMATIC,
+    REVOLUTE,
+    _block_kinematics,
+    _block_loads,
+    _block_project,
+    _workspace,
+)
+from misalign.plant.tree._math import (
+    _add,
+    _cross,
+    _load,
+    _mul,
+    _pose,
+    _position,
+    _rotate,
+    _scale,
+    _sub,
+    _vec,
+    fast,
+)
+from misalign.plant.tree._statics import _patch_wrenches
+
+# A sticking joint's residual per unit of its velocity (N per m/s or rad/s): v = 0.
+STICK_WEIGHT = 1e4
+# Below this rotation (rad) the exponential map's first-order form is exact in doubles.
+SMALL_ANGLE = 1e-12
+
+
+@fast
+def _hermite(tau, span, q0, q1, v0, v1):
+    """(position, rate, second derivative) of the cubic Hermite segment at tau in [0, 1]
+    of a span of ``span`` seconds: Drake's PiecewisePolynomial.CubicHermite."""
+    t2 = tau * tau
+    t3 = t2 * tau
+    q = (2 * t3 - 3 * t2 + 1) * q0 + (t3 - 2 * t2 + tau) * span * v0 + (3 * t2 - 2 * t3) * q1 + (
+        t3 - t2
+    ) * span * v1
+    qd = ((6 * t2 - 6 * tau) * q0 + (6 * tau - 6 * t2) * q1) / span + (3 * t2 - 4 * tau + 1) * v0 + (
+        3 * t2 - 2 * tau
+    ) * v1
+    qdd = ((12 * tau - 6) * (q0 - q1) / span + (6 * tau - 4) * v0 + (6 * tau - 2) * v1) / span
+    return q, qd, qdd
+
+
+@fast
+def _quaternion_step(delta, q, out):
+    """out = quaternion of exp([delta]x) R(q), both [w x y z] (delta in the parent's F)."""
+    theta = np.sqrt(delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2])
+    if theta < SMALL_ANGLE:
+        w, x, y, z = 1.0, 0.5 * delta[0], 0.5 * delta[1], 0.5 * delta[2]
+    else:
+        s = np.sin(0.5 * theta) / theta
+        w, x, y, z = np.cos(0.5 * theta), s * delta[0], s * delta[1], s * delta[2]
+    a0, a1, a2, a3 = q[0], q[1], q[2], q[3]
+    out[0] = w * a0 - x * a1 - y * a2 - z * a3
+    out[1] = w * a1 + x * a0 + y * a3 - z * a2
+    out[2] = w * a2 - x * a3 + y * a0 + z * a1
+    out[3] = w * a3 + x * a2 - y * a1 + z * a0
+    norm = np.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
+    for i in range(4):
+        out[i] /= norm
+
+
+@fast
+def _add_inertial_loads(q_row, v_row, a_row, tree, inertia, rotational, work, acc):
+    """Each body's spatial acceleration (the workspace's one state: poses and velocities
+    from ``_block_kinematics``) into ``acc`` (alpha, a of Bo, in W), and its d'Alembert
+    load, -m a_c at the centre of mass and -(I alpha + w x I w), added to the
+    workspace's loads about the world origin."""
+    # Long: the forward acceleration pass and the inertial loads share each body's
+    # joint frame; split, numba would compile one more function at a first run.
+    (parent, joint_type, joint_q, joint_v, axis, R_PF, p_PF, R_MB, p_MB, fixed, plain) = tree
+    mass, com = inertia
+    XB, VB, FB, MB = work[0], work[1], work[4], work[5]
+    zero = (0.0, 0.0, 0.0)
+    for b in range(parent.shape[0]):
+        kind = joint_type[b]
+        P = parent[b]
+        X_WB = _pose(XB, b, 0)
+        p_B = _position(X_WB)
+        if P >= 0:
+            X_WP = _pose(XB, P, 0)
+            X_WF = _mul(X_WP, _load(R_PF, p_PF, b))
+            w_P = _vec(VB, P, 0, 0)
+            alpha_P = (acc[P, 0], acc[P, 1], acc[P, 2])
+            a_P = (acc[P, 3], acc[P, 4], acc[P, 5])
+            r = _sub(p_B, _position(X_WP))
+        else:
+            X_WF = _load(R_PF, p_PF, b)
+            w_P, alpha_P, a_P, r = zero, zero, zero, zero
+        jv = joint_v[b]
+        w_j, alpha_j, v_rel, a_rel = zero, zero, zero, zero
+        if kind == REVOLUTE:
+            u = _rotate(X_WF, (axis[b, 0], axis[b, 1], axis[b, 2]))
+            w_j = _scale(u, v_row[0, jv])
+            alpha_j = _scale(u, a_row[jv])
+            s = _sub(p_B, _position(X_WF))
+            v_rel = _cross(w_j, s)
+            a_rel = _add(_cross(alpha_j, s), _cross(w_j, v_rel))
+        elif kind == PRISMATIC:
+            u = _rotate(X_WF, (axis[b, 0], axis[b, 1], axis[b, 2]))
+            v_rel = _scale(u, v_row[0, jv])
+            a_rel = _scale(u, a_row[jv])
+        elif kind == FLOATING:
+            jq = joint_q[b]
+            w_j = _rotate(X_WF, (v_row[0, jv], v_row[0, jv + 1], v_row[0, jv + 2]))
+            alpha_j = _rotate(X_WF, (a_row[jv], a_row[jv + 1], a_row[jv + 2]))
+            p_M = _add(_position(X_WF), _rotate(X_WF, (q_row[0, jq + 4], q_row[0, jq + 5],
+                                                        q_row[0, jq + 6])))  # fmt: skip
+            s = _sub(p_B, p_M)
+            wxs = _cross(w_j, s)
+            v_rel = _add(_rotate(X_WF, (v_row[0, jv + 3], v_row[0, jv + 4], v_row[0, jv + 5])),
+                         wxs)  # fmt: skip
+            a_rel = _add(_add(_rotate(X_WF, (a_row[jv + 3], a_row[jv + 4], a_row[jv + 5])),
+                              _cross(alpha_j, s)), _cross(w_j, wxs))  # fmt: skip
+        alpha = _add(_add(alpha_P, alpha_j), _cross(w_P, w_j))
+        a = _add(_add(_add(a_P, _cross(alpha_P, r)), _cross(w_P, _cross(w_P, r))),
+                 _add(_scale(_cross(w_P, v_rel), 2.0), a_rel))  # fmt: skip
+        acc[b, 0], acc[b, 1], acc[b, 2] = alpha[0], alpha[1], alpha[2]
+        acc[b, 3], acc[b, 4], acc[b, 5] = a[0], a[1], a[2]
+        m = mass[b]
+        if m == 0.0:
+            continue
+        w = _vec(VB, b, 0, 0)
+        c = _rotate(X_WB, (com[b, 0], com[b, 1], com[b, 2]))
+        a_c = _add(_add(a, _cross(alpha, c)), _cross(w, _cross(w, c)))
+        # I_W x = R I_B R^T x, one product at a time.
+        Ia = _inertia_times(X_WB, rotational, b, alpha)
+        Iw = _inertia_times(X_WB, rotational, b, w)
+        moment = _add(Ia, _cross(w, Iw))
+        f = _scale(a_c, m)
+        m_O = _add(_cross(_add(p_B, c), f), moment)
+        for j in range(3):
+            FB[b, 0, j] -= f[j]
+            MB[b, 0, j] -= m_O[j]
+
+
+@fast
+def _inertia_times(X_WB, rotational, b, x):
+    """R_WB I_B R_WB^T x."""
+    y = (X_WB[0] * x[0] + X_WB[3] * x[1] + X_WB[6] * x[2],
+         X_WB[1] * x[0] + X_WB[4] * x[1] + X_WB[7] * x[2],
+         X_WB[2] * x[0] + X_WB[5] * x[1] + X_WB[8] * x[2])  # fmt: skip
+    z = (rotational[b, 0, 0] * y[0] + rotational[b, 0, 1] * y[1] + rotational[b, 0, 2] * y[2],
+         rotational[b, 1, 0] * y[0] + rotational[b, 1, 1] * y[1] + rotational[b, 1, 2] * y[2],
+         rotational[b, 2, 0] * y[0] + rotational[b, 2, 1] * y[1] + rotational[b, 2, 2] * y[2])  # fmt: skip
+    return _rotate(X_WB, z)
+
+
+@fast
+def _passive_state(x, order, h, layout, history, q_row, v_row, a_row, quaternion):
+    """The passive coordinates, velocities and accelerations at t_{n+1} from the unknown
+    velocities x by the BDF formula of ``order`` (1 or 2; 0: the state at t_n, at rest)
+    into the state rows."""
+    kinds, q_starts, v_starts = layout[0], layout[1], layout[2]
+    q_n, q_m, v_n, v_m, delta_n = history
+    if order == 2:
+        cq0, cq1, cv, ca0, ca1, ca2 = 4.0 / 3.0, -1.0 / 3.0, 2.0 / 3.0, 1.5, -2.0, 0.5
+    elif order == 0:
+        # The state as it is (the first sample): passive accelerations zero.
+        cq0, cq1, cv, ca0, ca1, ca2 = 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    else:
+        cq0, cq1, cv, ca0, ca1, ca2 = 1.0, 0.0, 1.0, 1.0, -1.0, 0.0
+    k = 0
+    for p in range(kinds.shape[0]):
+        qs, vs = q_starts[p], v_starts[p]
+        if kinds[p] == FLOATING:
+            delta = np.empty(3)
+            for i in range(3):
+                delta[i] = (cq0 - 1.0) * delta_n[p, i] + cv * h * x[k + i]
+            _quaternion_step(delta, q_n[qs : qs + 4], quaternion)
+            for i in range(4):
+                q_row[0, qs + i] = quaternion[i]
+            for i in range(3):
+                q_row[0, qs + 4 + i] = cq0 * q_n[qs + 4 + i] + cq1 * q_m[qs + 4 + i] + (
+                    cv * h * x[k + 3 + i]
+                )
+            for i in range(6):
+                v_row[0, vs + i] = x[k + i]
+                a_row[vs + i] = (ca0 * x[k + i] + ca1 * v_n[vs + i] + ca2 * v_m[vs + i]) / h
+            k += 6
+        else:
+            q_row[0, qs] = cq0 * q_n[qs] + cq1 * q_m[qs] + cv * h * x[k]
+            v_row[0, vs] = x[k]
+            a_row[vs] = (ca0 * x[k] + ca1 * v_n[vs] + ca2 * v_m[vs]) / h
+            k += 1
+
+
+@fast
+def _step_residual(x, order, h, layout, history, q_row, v_row, a_row, quaternion, tree, frames,
+                   bushings, inertia, rotational, gravity, joint_damping, friction_state,
+                   moment_scale_m, work, acc, generalized, residual, wanted, skip_fixed,
+                   patch_state):  # fmt: skip
+    """The passive rows of the equations of motion at t_{n+1} for the unknown velocities
+    x: generalized applied minus inertial forces (moments over moment_scale_m), less a
+    sliding joint's friction; a sticking joint's row holds its velocity at zero."""
+    _passive_state(x, order, h, layout, history, q_row, v_row, a_row, quaternion)
+    _block_kinematics(q_row, v_row, 0, 1, True, tree, frames, work, skip_fixed, False)
+    _patch_wrenches(bushings, work, patch_state)
+    _block_loads(0, 1, True, tree, frames, bushings, inertia, gravity, work)
+    _add_inertial_loads(q_row, v_row, a_row, tree, inertia, rotational, work, acc)
+    _block_project(v_row, 0, 1, True, tree, joint_damping, work, generalized, 0, wanted)
+    kinds, v_starts, friction = layout[0], layout[2], layout[3]
+    k = 0
+    for p in range(kinds.shape[0]):
+        start = v_starts[p]
+        if kinds[p] == FLOATING:
+            for i in range(3):
+                residual[k + i] = generalized[0, start + i] / moment_scale_m
+                residual[k + 3 + i] = generalized[0, start + 3 + i]
+            k += 6
+            continue
+        scale = 1.0 / moment_scale_m if kinds[p] == REVOLUTE else 1.0
+        state = friction_state[p]
+        if state == 2:
+            residual[k] = x[k] * STICK_WEIGHT
+        else:
+            residual[k] = (generalized[0, start] - state * friction[p]) * scale
+        k += 1
+
+
+@njit(cache=True)
+def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions, velocities,
+                    prescribed, tree, frames, bushings, inertia, rotational, gravity,
+                    joint_damping, layout, moment_scale_m, tolerance, max_iterations,
+                    fd_step, generalized_out, iterations, friction_state, patches,
+                    patch_slots, anchors, regimes, wrench_out, samples_out, pressure_map,
+                    checkpoint_every, checkpoint_friction, checkpoint_anchors,
+                    checkpoint_regimes):  # fmt: skip
+    """Step the plant from sample ``first`` to sample ``stop - 1``,
+    ``steps_per_sample`` implicit steps per sample interval.
+
+    ``positions`` (N, nq) and ``velocities`` (N, nv) hold the state at ``first`` and
+    receive the others. ``prescribed`` = (position columns, velocity columns, (N, np)
+    sample positions, (N, np) rates) of the prescribed coordinates, all 1-dof.
+    ``layout`` = (kinds, position starts, velocity starts, Coulomb friction) of the
+    passive degrees of freedom (misalign.levels._quasistatic.passive_layout).
+    ``friction_state`` (2 stick, +-1 sliding) and the patches' ``anchors`` and
+    ``regimes`` carry in and out. ``generalized_out`` (N, nv) receives the applied less
+    inertial generalized forces at each sample (minus the motors' efforts on their
+    rows), ``iterations`` the residual evaluations per sample; the patches' outputs as
+    in ``misalign.plant.tree._statics.quasi_static_balance``; every
+    ``checkpoint_every`` samples the friction and patch states go into the checkpoint
+    arrays (so that a window can be stepped again from there).
+
+    The first step from ``first`` is BDF1, the others BDF``order_max``. Returns the
+    first sample whose step Newton's method did not converge, or -1.
+    """
+    # Long: the step's Newton iteration, its chord Jacobian kept across steps, the
+    # friction joints' switching and the history shift share their arrays in one loop.
+    nq, nv = positions.shape[1], velocities.shape[1]
+    kinds, q_starts, v_starts, friction = layout
+    passive = kinds.shape[0]
+    nx = 0
+    for p in range(passive):
+        nx += 6 if kinds[p] == FLOATING else 1
+    nb, nfr = tree[0].shape[0], frames[0].shape[0]
+    work = _workspace(nb, nfr, np.int64(1), bushings[0].shape[0])
+    acc = np.zeros((nb, 6))
+    quaternion = np.empty(4)
+    q_row = np.empty((1, nq))
+    v_row = np.empty((1, nv))
+    a_row = np.zeros(nv)
+    generalized = np.empty((1, nv))
+    wanted = np.ones(nv, dtype=np.bool_)
+    q_n = positions[first].copy()
+    q_m = positions[first].copy()
+    v_n = velocities[first].copy()
+    v_m = velocities[first].copy()
+    delta_n = np.zeros((max(passive, 1), 3))
+    history = (q_n, q_m, v_n, v_m, delta_n)
+    x = np.zeros(nx)
+    x_last = np.zeros(nx)
+    x_start = np.zeros(nx)
+    r = np.empty(nx)
+    r_probe = np.empty(nx)
+    r_last = np.empty(nx)
+    dx = np.empty(nx)
+    dr = np.empty(nx)
+    u = np.empty(nx)
+    jacobian = np.empty((nx, nx))
+    inverse_jacobian = np.zeros((nx, nx))
+    have_jacobian = False
+    k = 0
+    for p in range(passive):
+        width = 6 if kinds[p] == FLOATING else 1
+        for i in range(width):
+            x[k + i] = v_n[v_starts[p] + i]
+        k += width
+    count, ne = patch_slots.shape[0], patches[0].shape[1]
+    anchors_out = anchors.copy()
+    status = np.zeros((max(count, 1), ne), dtype=np.int64)
+    pressure = np.zeros((max(count, 1), ne))
+    shear = np.zeros((max(count, 1), ne))
+    patch_state = (patches, patch_slots, anchors, regimes, anchors_out, status, pressure, shear)
+    friction_saved = friction_state.copy()
+    p_columns, pv_columns, p_positions, p_rates = prescribed
+    fixed_ready = np.bool_(False)
+    steps_done = 0
+    # The first sample: the given state, its passive accelerations zero.
+    for j in range(nq):
+        q_row[0, j] = q_n[j]
+    for j in range(nv):
+        v_row[0, j] = v_n[j]
+    for s in range(first, stop):
+        if s == first:
+            if s + 1 < time_s.shape[0]:
+                # The prescribed accelerations where the first segment starts.
+                span = time_s[s + 1] - time_s[s]
+                for c in range(p_columns.shape[0]):
+                    qp, vp, ap = _hermite(0.0, span, p_positions[s, c], p_positions[s + 1, c],
+                                          p_rates[s, c], p_rates[s + 1, c])  # fmt: skip
+                    a_row[pv_columns[c]] = ap
+            _step_residual(x, np.int64(0), 1.0, layout, history, q_row,
+                           v_row, a_row, quaternion, tree, frames, bushings, inertia,
+                           rotational, gravity, joint_damping, friction_state,
+                           moment_scale_m, work, acc, generalized, r, wanted, fixed_ready,
+                           patch_state)  # fmt: skip
+            fixed_ready = np.bool_(True)
+            _commit_patches(s, count, patches, patch_slots, bushings, anchors, anchors_out,
+                            regimes, status, pressure, shear, wrench_out, samples_out,
+                            pressure_map)  # fmt: skip
+            for j in range(nv):
+                generalized_out[s, j] = generalized[0, j]
+            _checkpoint(s, first, checkpoint_every, friction_state, anchors, regimes,
+                        checkpoint_friction, checkpoint_anchors, checkpoint_regimes)  # fmt: skip
+            continue
+        span = time_s[s] - time_s[s - 1]
+        h = span / steps_per_sample
+        for sub in range(steps_per_sample):
+            tau = (sub + 1.0) / steps_per_sample
+            order = 1 if steps_done == 0 else order_max
+            # The prescribed coordinates at t_{n+1} on their Hermite segment.
+            for c in range(p_columns.shape[0]):
+                qp, vp, ap = _hermite(tau, span, p_positions[s - 1, c], p_positions[s, c],
+                                      p_rates[s - 1, c], p_rates[s, c])  # fmt: skip
+                q_row[0, p_columns[c]] = qp
+                v_row[0, pv_columns[c]] = vp
+                a_row[pv_columns[c]] = ap
+            # Start from the velocities extrapolated from the last two steps.
+            k = 0
+            for p in range(passive):
+                width = 6 if kinds[p] == FLOATING else 1
+                for i in range(width):
+                    vs = v_starts[p] + i
+                    x[k + i] = 2.0 * v_n[vs] - v_m[vs] if steps_done > 0 else v_n[vs]
+                    if friction_state[p] == 2:
+                        x[k + i] = 0.0
+                k += width
+            for j in range(nx):
+                x_start[j] = x[j]
+            for p in range(passive):
+                friction_saved[p] = friction_state[p]
+            converged_all = False
+            for _switch_pass in range(4):
+                converged = False
+                previous_norm = np.inf
+                halvings = 0
+                for iteration in range(max_iterations):
+                    _step_residual(x, order, h, layout, history, q_row, v_row, a_row,
+                                   quaternion, tree, frames, bushings, inertia, rotational,
+                                   gravity, joint_damping, friction_state, moment_scale_m,
+                                   work, acc, generalized, r, wanted, fixed_ready,
+                                   patch_state)  # fmt: skip
+                    iterations[s] += 1
+                    norm = 0.0
+                    for j in range(nx):
+                        norm = max(norm, abs(r[j]))
+                    if norm < tolerance:
+                        converged = True
+                        break
+                    if norm > previous_norm and halvings < 12:
+                        for j in range(nx):
+                            x[j] = 0.5 * (x[j] + x_last[j])
+                        halvings += 1
+                        have_jacobian = False
+                        continue
+                    if iteration > 0 and halvings == 0 and have_jacobian:
+                        # Broyden's rank-one update of the inverse Jacobian from this
+                        # iteration's step: the chord learns the step's own slope at no
+                        # extra evaluation.
+                        _broyden(inverse_jacobian, x, x_last, r, r_last, dx, dr, u)
+                    halvings = 0
+                    for j in range(nx):
+                        x_last[j] = x[j]
+                        r_last[j] = r[j]
+                    if not have_jacobian or norm > 0.5 * previous_norm:
+                        for j in range(nx):
+                            x[j] += fd_step
+                            _step_residual(x, order, h, layout, history, q_row, v_row,
+                                           a_row, quaternion, tree, frames, bushings,
+                                           inertia, rotational, gravity, joint_damping,
+                                           friction_state, moment_scale_m, work, acc,
+                                           generalized, r_probe, wanted, fixed_ready,
+                                           patch_state)  # fmt: skip
+                            x[j] -= fd_step
+                            for i in range(nx):
+                                jacobian[i, j] = (r_probe[i] - r[i]) / fd_step
+                        iterations[s] += nx
+                        inverse_jacobian = np.linalg.pinv(jacobian, rcond=1e-12)
+                        have_jacobian = True
+                    previous_norm = norm
+                    for i in range(nx):
+                        correction = 0.0
+                        for j in range(nx):
+                            correction += inverse_jacobian[i, j] * r[j]
+                        x[i] -= correction
+                if not converged:
+                    return s
+                changed = False
+                k = 0
+                for p in range(passive):
+                    if kinds[p] == FLOATING:
+                        k += 6
+                        continue
+                    if friction[p] > 0.0:
+                        value = generalized[0, v_starts[p]]
+                        if friction_state[p] == 2 and abs(value) > friction[p]:
+                            friction_state[p] = 1 if value > 0 else -1
+                            changed = True
+                        elif friction_state[p] != 2 and x[k] * friction_state[p] < 0.0:
+                            friction_state[p] = 2
+                            changed = True
+                    k += 1
+                if not changed:
+                    converged_all = True
+                    break
+                have_jacobian = False
+            if not converged_all:
+                return s
+            # Commit the step: the history shifts, the patches keep their new state.
+            k = 0
+            for p in range(passive):
+                if kinds[p] == FLOATING:
+                    for i in range(3):
+                        delta_n[p, i] = (1.0 / 3.0 if order == 2 else 0.0) * delta_n[p, i] + (
+                            (2.0 / 3.0 if order == 2 else 1.0) * h * x[k + i]
+                        )
+                    k += 6
+                else:
+                    k += 1
+            for j in range(nq):
+                q_m[j] = q_n[j]
+                q_n[j] = q_row[0, j]
+            for j in range(nv):
+                v_m[j] = v_n[j]
+                v_n[j] = v_row[0, j]
+            if sub == steps_per_sample - 1:
+                # The patches step once per sample, as at the other levels: their law's
+                # discretisation is the recording's, never the integrator's step.
+                _commit_patches(s, count, patches, patch_slots, bushings, anchors,
+                                anchors_out, regimes, status, pressure, shear, wrench_out,
+                                samples_out, pressure_map)  # fmt: skip
+            steps_done += 1
+        for j in range(nq):
+            positions[s, j] = q_n[j]
+        for j in range(nv):
+            velocities[s, j] = v_n[j]
+            generalized_out[s, j] = generalized[0, j]
+        _checkpoint(s, first, checkpoint_every, friction_state, anchors, regimes,
+                    checkpoint_friction, checkpoint_anchors, checkpoint_regimes)  # fmt: skip
+    return -1
+
+
+@fast
+def _broyden(inverse, x, x_last, r, r_last, dx, dr, u):
+    """Good Broyden: H += (dx - H dr) (dx^T H) / (dx^T H dr) for the inverse H."""
+    n = x.shape[0]
+    for i in range(n):
+        dx[i] = x[i] - x_last[i]
+        dr[i] = r[i] - r_last[i]
+    denominator = 0.0
+    for i in range(n):
+        u[i] = 0.0
+        for j in range(n):
+            u[i] += inverse[i, j] * dr[j]
+        denominator += dx[i] * u[i]
+    if abs(denominator) < 1e-300:
+        return
+    for j in range(n):
+        row = 0.0
+        for i in range(n):
+            row += dx[i] * inverse[i, j]
+        for i in range(n):
+            inverse[i, j] += (dx[i] - u[i]) * row / denominator
+
+
+@fast
+def _commit_patches(s, count, patches, patch_slots, bushings, anchors, anchors_out, regimes,
+                    status, pressure, shear, wrench_out, samples_out, pressure_map):  # fmt: skip
+    given = bushings[4]
+    for k in range(count):
+        for j in range(6):
+            wrench_out[s, k, j] = given[0, patch_slots[k], j]
+        for e in range(patches[4][k]):
+            for j in range(3):
+                anchors[k, e, j] = anchors_out[k, e, j]
+            regimes[k, e] = status[k, e]
+            pressure_map[k, e] = max(pressure_map[k, e], pressure[k, e])
+        patch_summary(k, patches, anchors, status, pressure, shear, samples_out[s], k)
+
+
+@fast
+def _checkpoint(s, first, every, friction_state, anchors, regimes, checkpoint_friction,
+                checkpoint_anchors, checkpoint_regimes):  # fmt: skip
+    if every <= 0 or (s - first) % every != 0:
+        return
+    c = (s - first) // every
+    if c >= checkpoint_friction.shape[0]:
+        return
+    for p in range(friction_state.shape[0]):
+        checkpoint_friction[c, p] = friction_state[p]
+    for k in range(anchors.shape[0]):
+        for e in range(anchors.shape[1]):
+            for j in range(3):
+                checkpoint_anchors[c, k, e, j] = anchors[k, e, j]
+            checkpoint_regimes[c, k, e] = regimes[k, e]
