@@ -18,6 +18,7 @@ import numpy as np
 
 from misalign.plant._settings import load_settings, validate_settings
 from misalign.settings._study import (
+    ENGINES,
     LEVELS,
     MODES,
     MOUNTS,
@@ -143,8 +144,27 @@ def add_study_arguments(parser):
         choices=LEVELS,
         help="kinematic: everything prescribed, statics (only when nothing is passive); "
         "quasi-static: passive degrees of freedom balanced by strap springs, design "
-        "springs, friction and gravity, no inertia; dynamic: Drake simulation with "
-        "inertia, gravity and strap damping",
+        "springs, friction and gravity, no inertia; dynamic: with inertia, gravity, strap "
+        "damping and friction, stepped in time (see --engine)",
+    )
+    parser.add_argument(
+        "--engine",
+        default=None,
+        choices=ENGINES,
+        help="the dynamic level's integrator. compiled (default): misalign's implicit "
+        "stepper, straps and springs implicit so the step is set by the motion, Coulomb "
+        "friction as stick and slip, its error estimated by a step-halving check at the "
+        "peak; drake: Drake's Simulator (discrete SAP), the oracle, explicit in the "
+        "straps (steps of a few ms or less) and without Coulomb friction",
+    )
+    parser.add_argument(
+        "--dt",
+        default=None,
+        type=float,
+        metavar="S",
+        help="the dynamic level's time step in seconds (default: the compiled engine "
+        "halves its step from 10 ms until its estimated error is within 0.02 N and 2 um "
+        "at the peak; Drake's takes half its stability limit)",
     )
     parser.add_argument(
         "--strap-model",
@@ -287,6 +307,10 @@ def settings_from_arguments(arguments) -> StudySettings:
             top[flag] = value
     if getattr(arguments, "strap_model", None) is not None:
         top["strap_model"] = arguments.strap_model
+    if getattr(arguments, "engine", None) is not None:
+        top["engine"] = arguments.engine
+    if getattr(arguments, "dt", None) is not None:
+        top["time_step_s"] = arguments.dt
     if arguments.sensor_origin_mm is not None:
         try:
             origin = tuple(float(v) for v in arguments.sensor_origin_mm.split(","))

@@ -252,8 +252,8 @@ def simulate(case: StudyCase, *, check_stability=True, report=None) -> PlantTraj
         raise LevelError(
             f"level dynamic does not model Coulomb friction: {case.design.name} has "
             + ", ".join(f"{name} {value:g}" for name, value in friction.items())
-            + f" (set it to 0 in [design.{case.design.name}], or use --level quasi-static, "
-            "where sticking and sliding are modelled)"
+            + f" (set it to 0 in [design.{case.design.name}], or use --engine compiled, the "
+            "default, or --level quasi-static, where sticking and sliding are modelled)"
         )
     initial, patch_state = rest_at_start(case)
     limit_s = stability_limit(case, initial)

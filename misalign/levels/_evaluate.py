@@ -20,6 +20,10 @@ def evaluate(case: StudyCase, level: str, report=None) -> PlantTrajectory:
         return evaluate_kinematic(case)
     if level == "quasi-static":
         return solve_quasi_static(case)
+    if case.settings.engine == "compiled":
+        from misalign.levels._stepper import step_dynamics
+
+        return step_dynamics(case, report=report)
     from misalign.levels._dynamic import simulate
 
     return simulate(case, report=report)

@@ -165,8 +165,11 @@ class _Rollout:
         )
 
     def step_s(self, steps: int) -> float:
+        """The step (s) in a mean sample interval: exact on a uniform time base."""
         time_s = self.case.motion.time_s
-        return float(np.max(np.diff(time_s))) / steps if len(time_s) > 1 else 0.0
+        if len(time_s) < 2:
+            return 0.0
+        return float(time_s[-1] - time_s[0]) / (len(time_s) - 1) / steps
 
     def full(self, steps):
         n = self.case.motion.samples
@@ -311,4 +314,29 @@ def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
             "error_within_tolerance": bool(within),
             "residual_evaluations_mean": float(iterations.mean()),
         },
+    )
+
+
+def describe_step(diagnostics: dict) -> str:
+    """One line on how a dynamic run stepped: its engine, step and estimated error."""
+    step_ms = 1e3 * float(diagnostics.get("time_step_s", float("nan")))
+    steps = diagnostics.get("steps", 0)
+    if diagnostics.get("engine") != "compiled":
+        limit_ms = 1e3 * float(diagnostics.get("stability_limit_s", float("nan")))
+        return (
+            f"dynamic level: Drake's Simulator, {steps} steps of {step_ms:.3g} ms "
+            f"(explicit stability limit {limit_ms:.3g} ms), no error estimate"
+        )
+    chosen = "as requested" if diagnostics.get("step_requested") else (
+        f"after {diagnostics.get('step_halvings', 0)} halving(s) from {1e3 * MAX_STEP_S:g} ms"
+    )
+    start_s, end_s = diagnostics.get("error_window_s", (0.0, 0.0))
+    verdict = "within" if diagnostics.get("error_within_tolerance") else "NOT within"
+    return (
+        f"dynamic level: compiled stepper (BDF2), {steps} steps of {step_ms:.3g} ms "
+        f"({chosen}); estimated error at the hand strap's peak "
+        f"{diagnostics.get('error_estimate_n', 0.0):.2g} N, "
+        f"{1e6 * diagnostics.get('error_estimate_m', 0.0):.2g} um (step halved over "
+        f"{start_s:.2f}-{end_s:.2f} s), {verdict} {ERROR_TOLERANCE_N:g} N / "
+        f"{1e6 * ERROR_TOLERANCE_M:g} um"
     )

@@ -397,6 +397,10 @@ def format_metrics(run: StudyRun) -> str:
         f"{run.motion.samples} samples, exo centre {run.exo_centre_mm:.2f} mm",
         f"  {headline(run.metrics)}",
     ]
+    if run.level == "dynamic":
+        from misalign.levels._stepper import describe_step
+
+        lines.append(f"  {describe_step(run.plant_trajectory.diagnostics)}")
     lines += [f"  {key:<{width}}  {_cell(value)}" for key, value in rows]
     return "\n".join(lines)
 

@@ -57,6 +57,10 @@ class StudySettings:
     # (its cuff as a contact patch over the limb: pressure, skin friction, stick and
     # slip, lift-off; misalign.plant.straps).
     strap_model: str = "patch"
+    # The dynamic level's engine: "compiled" (misalign's implicit stepper on the compiled
+    # tree, its step's error estimated) or "drake" (Drake's Simulator, discrete SAP: the
+    # oracle, slower, explicit in the straps; no Coulomb friction).
+    engine: str = "compiled"
     # The human wrist model (misalign.plant.humans): "yu_xu" (the paper's sliding centre),
     # "two_row" (OpenSim's radiocarpal + midcarpal rows) or "fixed_pivot" (one fixed
     # centre); a comma list or "all" compares the designs against each.
@@ -116,7 +120,10 @@ class StudySettings:
     gravity_in_forearm_m_s2: tuple[float, float, float] | None = bounded(
         None, -30.0, 30.0, unit="m/s^2", why="each component: up to 3 g"
     )
-    # Dynamic level: None picks a step from the strap stability limit.
+    # Dynamic level's step. None: the compiled engine takes the sample interval in steps
+    # of at most 10 ms and halves them until its error estimate is within tolerance;
+    # Drake's takes half its explicit stability limit. Given: used as it is (the compiled
+    # engine still reports its error estimate).
     time_step_s: float | None = bounded(
         None, 1e-5, 0.1, unit="s", why="below 1e-5 s a dynamic run takes hours"
     )
@@ -183,6 +190,7 @@ MODE_DRIVE_MOUNT = {"robot-led": ("driven", "rigid"), "human-led": ("passive", "
 MOUNTS = ("rigid", "strapped")
 LEVELS = ("kinematic", "quasi-static", "dynamic")
 STRAP_MODELS = ("patch", "bushing")
+ENGINES = ("compiled", "drake")
 TIMESERIES_FORMATS = ("csv", "parquet")
 # As misalign.d2.POLICIES (not imported: the settings stay free of the model code).
 OUTSIDE_DOMAIN_POLICIES = ("extend", "clamp", "refuse", "extrapolate")
@@ -352,6 +360,10 @@ def validate(settings: StudySettings, where="settings"):
         raise SettingsError(
             f"{where}: field strap_model must be one of {', '.join(STRAP_MODELS)}, "
             f"got {settings.strap_model!r}"
+        )
+    if settings.engine not in ENGINES:
+        raise SettingsError(
+            f"{where}: field engine must be one of {', '.join(ENGINES)}, got {settings.engine!r}"
         )
     if settings.posture not in POSTURES:
         raise SettingsError(

@@ -183,7 +183,8 @@ def _inertia_times(X_WB, rotational, b, x):
 
 
 @fast
-def _passive_state(x, order, h, layout, history, q_row, v_row, a_row, quaternion):
+def _passive_state(x, order, h, layout, history, q_row, v_row, a_row, quaternion,
+                   friction_state):  # fmt: skip
     """The passive coordinates, velocities and accelerations at t_{n+1} from the unknown
     velocities x by the BDF formula of ``order`` (1 or 2; 0: the state at t_n, at rest)
     into the state rows."""
@@ -214,6 +215,13 @@ def _passive_state(x, order, h, layout, history, q_row, v_row, a_row, quaternion
                 v_row[0, vs + i] = x[k + i]
                 a_row[vs + i] = (ca0 * x[k + i] + ca1 * v_n[vs + i] + ca2 * v_m[vs + i]) / h
             k += 6
+        elif friction_state[p] == 2:
+            # Sticking: the joint stays where it is (BDF2's history would creep it on by
+            # a third of its last step, then a ninth...).
+            q_row[0, qs] = q_n[qs]
+            v_row[0, vs] = 0.0
+            a_row[vs] = (ca1 * v_n[vs] + ca2 * v_m[vs]) / h
+            k += 1
         else:
             q_row[0, qs] = cq0 * q_n[qs] + cq1 * q_m[qs] + cv * h * x[k]
             v_row[0, vs] = x[k]
@@ -229,7 +237,8 @@ def _step_residual(x, order, h, layout, history, q_row, v_row, a_row, quaternion
     """The passive rows of the equations of motion at t_{n+1} for the unknown velocities
     x: generalized applied minus inertial forces (moments over moment_scale_m), less a
     sliding joint's friction; a sticking joint's row holds its velocity at zero."""
-    _passive_state(x, order, h, layout, history, q_row, v_row, a_row, quaternion)
+    _passive_state(x, order, h, layout, history, q_row, v_row, a_row, quaternion,
+                   friction_state)  # fmt: skip
     _block_kinematics(q_row, v_row, 0, 1, True, tree, frames, work, skip_fixed, False)
     _patch_wrenches(bushings, work, patch_state)
     _block_loads(0, 1, True, tree, frames, bushings, inertia, gravity, work)
@@ -329,6 +338,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
     shear = np.zeros((max(count, 1), ne))
     patch_state = (patches, patch_slots, anchors, regimes, anchors_out, status, pressure, shear)
     friction_saved = friction_state.copy()
+    held = np.zeros(max(passive, 1), dtype=np.bool_)
     p_columns, pv_columns, p_positions, p_rates = prescribed
     fixed_ready = np.bool_(False)
     steps_done = 0
@@ -386,6 +396,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                 x_start[j] = x[j]
             for p in range(passive):
                 friction_saved[p] = friction_state[p]
+                held[p] = False
             converged_all = False
             for _switch_pass in range(4):
                 converged = False
@@ -448,13 +459,16 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                     if kinds[p] == FLOATING:
                         k += 6
                         continue
-                    if friction[p] > 0.0:
+                    if friction[p] > 0.0 and not held[p]:
                         value = generalized[0, v_starts[p]]
                         if friction_state[p] == 2 and abs(value) > friction[p]:
                             friction_state[p] = 1 if value > 0 else -1
                             changed = True
                         elif friction_state[p] != 2 and x[k] * friction_state[p] < 0.0:
+                            # Breaking away would reverse it within the step (the load
+                            # hardly above the friction): it stays held for this step.
                             friction_state[p] = 2
+                            held[p] = True
                             changed = True
                     k += 1
                 if not changed:
@@ -550,3 +564,32 @@ def _checkpoint(s, first, every, friction_state, anchors, regimes, checkpoint_fr
             for j in range(3):
                 checkpoint_anchors[c, k, e, j] = anchors[k, e, j]
             checkpoint_regimes[c, k, e] = regimes[k, e]
+
+
+@njit(cache=True)
+def inverse_dynamics(q, v, a, tree, frames, bushings, inertia, rotational, gravity,
+                     joint_damping, out):  # fmt: skip
+    """out[i] = the generalized applied forces (gravity, bushings, joint damping) less
+    the inertial ones, M(q) a + C(q, v) v, at each state: minus Drake's
+    CalcInverseDynamics with the force elements' contribution as its applied forces.
+    The stepper's rows, for every velocity; what the tests hold against Drake."""
+    nv = v.shape[1]
+    work = _workspace(tree[0].shape[0], frames[0].shape[0], np.int64(1), bushings[0].shape[0])
+    acc = np.zeros((tree[0].shape[0], 6))
+    generalized = np.empty((1, nv))
+    wanted = np.ones(nv, dtype=np.bool_)
+    q_row = np.empty((1, q.shape[1]))
+    v_row = np.empty((1, nv))
+    a_row = np.empty(nv)
+    for i in range(q.shape[0]):
+        for j in range(q.shape[1]):
+            q_row[0, j] = q[i, j]
+        for j in range(nv):
+            v_row[0, j] = v[i, j]
+            a_row[j] = a[i, j]
+        _block_kinematics(q_row, v_row, 0, 1, True, tree, frames, work, i > 0, False)
+        _block_loads(0, 1, True, tree, frames, bushings, inertia, gravity, work)
+        _add_inertial_loads(q_row, v_row, a_row, tree, inertia, rotational, work, acc)
+        _block_project(v_row, 0, 1, True, tree, joint_damping, work, generalized, 0, wanted)
+        for j in range(nv):
+            out[i, j] = generalized[0, j]
