@@ -7,11 +7,14 @@
 * the straps as contact patches, quasi-static fixed_axis on the shipped trial (balance
   and readout): targets >= 2e4 samples/s human-led and >= 1e5 robot-led, against the
   bushing straps' rate in the same run;
-* dynamic: the 40 s trial, in multiples of real time;
+* dynamic: the 40 s trial, in multiples of real time, the compiled stepper against
+  Drake's Simulator on the same case (targets: fixed_axis human-led >= 1000x, robot-led
+  >= 2000x, floating_cuff human-led >= 300x), with its error against Drake at a fine
+  step (targets <= 0.05 N, <= 5 um);
 * ``--design all`` at the quasi-static level on the shipped 40 s trial against a single-
   design study in the same run (target < 3x), both as whole commands.
 
-Run: python bench/bench_engine.py [--samples 1000000]
+Run: python bench/bench_engine.py [--samples 1000000] [--dynamic-only]
 """
 
 import argparse
@@ -88,15 +91,83 @@ def command_seconds(arguments, repeats=3):
     return best_of(run, repeats)
 
 
+def _hand(case, trajectory):
+    loads = read_loads(case, trajectory)
+    return (
+        np.linalg.norm(loads.hand.force_n, axis=1),
+        np.linalg.norm(loads.hand.displacement_m, axis=1),
+    )
+
+
+# (design, mode, target in multiples of real time) of the compiled stepper.
+DYNAMIC_TARGETS = (
+    ("fixed_axis", "human-led", 1000.0),
+    ("fixed_axis", "robot-led", 2000.0),
+    ("floating_cuff", "human-led", 300.0),
+)
+# Drake's reference step: 0.5 ms, or half its stability limit where that is smaller.
+REFERENCE_STEP_S = 5e-4
+
+
+def dynamic_section(motion, d2_model, centre_mm, strap_models=("bushing", "patch")):
+    """The 40 s trial at the dynamic level: the compiled stepper (its default step and
+    error control) against Drake's Simulator on the same case (its default step), and
+    its error against Drake at a fine step (the reference)."""
+    from misalign.levels._dynamic import stability_limit
+    from misalign.levels._stepper import step_dynamics
+
+    duration = float(motion.time_s[-1] - motion.time_s[0])
+    for strap_model in strap_models:
+        for design, mode, target in DYNAMIC_TARGETS:
+            case = case_for(
+                design, motion, d2_model, centre_mm, mode=mode, level="dynamic",
+                strap_model=strap_model,
+            )  # fmt: skip
+            step_dynamics(case)  # compiled once, outside the timing
+            compiled_s = best_of(lambda case=case: step_dynamics(case), 3)
+            compiled = step_dynamics(case)
+            drake_case = dataclasses.replace(
+                case, settings=dataclasses.replace(case.settings, engine="drake")
+            )
+            drake_s = best_of(lambda drake_case=drake_case: simulate(drake_case), 1)
+            limit = stability_limit(drake_case, drake_case.prescribed_states()[0][0])
+            fine = dataclasses.replace(
+                drake_case,
+                settings=dataclasses.replace(
+                    drake_case.settings, time_step_s=min(REFERENCE_STEP_S, 0.5 * limit)
+                ),
+            )
+            reference = simulate(fine)
+            (f1, d1), (f2, d2) = _hand(case, compiled), _hand(fine, reference)
+            name = f"dynamic {design} {mode}, {strap_model}"
+            report(name, duration / compiled_s, "x real time", target=target,
+                   baseline=duration / drake_s, baseline_name="Drake's Simulator")  # fmt: skip
+            d = compiled.diagnostics
+            print(
+                f"    step {1e3 * d['time_step_s']:.3g} ms, estimated error "
+                f"{d['error_estimate_n']:.2g} N / {1e6 * d['error_estimate_m']:.2g} um; "
+                f"against Drake at {1e3 * fine.settings.time_step_s:.3g} ms: peak force "
+                f"{abs(f1.max() - f2.max()):.2g} N (largest difference {np.abs(f1 - f2).max():.2g}"
+                f" N, target <= 0.05), displacement {1e6 * np.abs(d1 - d2).max():.2g} um "
+                f"(target <= 5)"
+            )
+
+
 def main():
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--samples", type=int, default=1_000_000)
+    parser.add_argument(
+        "--dynamic-only", action="store_true", help="only the dynamic level's section"
+    )
     arguments = parser.parse_args()
     settings = StudySettings()
     trajectory = load_study_trajectory(settings)
     motion, centre_mm, d2_model, _ = prepare_motion(settings, trajectory)
+    if arguments.dynamic_only:
+        dynamic_section(motion, d2_model, centre_mm)
+        return
     long_motion = tiled(motion, arguments.samples)
 
     # Kinematic level + the one readout, against Drake's per-sample evaluation.
@@ -198,15 +269,7 @@ def main():
             baseline_name="bushing straps",
         )
 
-    # Dynamic: the 40 s trial.
-    for mode in ("robot-led", "human-led"):
-        dynamic_case = case_for(
-            "fixed_axis", motion, d2_model, centre_mm, mode=mode, level="dynamic"
-        )
-        seconds = best_of(lambda dynamic_case=dynamic_case: simulate(dynamic_case), 1)
-        duration = float(motion.time_s[-1] - motion.time_s[0])
-        # No target: the damping-aware step limit halved the step issue 3 measured at.
-        report(f"dynamic {mode}, 40 s trial", duration / seconds, "x real time")
+    dynamic_section(motion, d2_model, centre_mm)
 
     # Whole commands: a single design against --design all at the quasi-static level.
     single = command_seconds(["--design", "fixed_axis", "--level", "quasi-static"])

@@ -9,10 +9,13 @@ on Drake's path (``misalign.levels._dynamic``, ``engine = "drake"``), which stay
 oracle.
 
 The step: ``time_step_s`` when given, else the sample interval divided into the fewest
-equal steps of at most ``MAX_STEP_S``. Its error is then estimated, not assumed: the
-window of ``ERROR_WINDOW_S`` around the hand strap's peak force is stepped again from
-the nearest checkpoint at the step and at half of it, and the difference, scaled for a
-second-order method (4/3 of it), is the estimate in force and in displacement. Without
+equal steps of at most ``MAX_STEP_S``; the very first step is a ladder of steps from
+1/32 of it up (the device starts at rest while the hand already moves: a transient of a
+few milliseconds). Its error is then estimated, not assumed: two windows of
+``ERROR_WINDOW_S``, the start and the one around the hand strap's peak force, are
+stepped again from the nearest checkpoint at the step and at half of it, and the larger
+difference, scaled for a second-order method (4/3 of it), is the estimate in force and
+in displacement. Without
 a requested step, a run whose estimate exceeds ``ERROR_TOLERANCE_N`` or
 ``ERROR_TOLERANCE_M`` is run again at half the step, up to ``MAX_HALVINGS`` times.
 """
@@ -29,7 +32,7 @@ from misalign.levels._quasistatic import (
     passive_layout,
     rest_at_start,
 )
-from misalign.plant.tree._dynamics import dynamic_rollout
+from misalign.plant.tree._dynamics import LADDER, dynamic_rollout
 
 # The largest default step: the shipped trials' 100 Hz sample interval.
 MAX_STEP_S = 0.01
@@ -210,48 +213,51 @@ def _hand_strap(case: StudyCase, q, v, wrench):
 
 def estimate_error(rollout: _Rollout, steps, positions, velocities, outputs):
     """(force error N, displacement error m, (first, stop) samples): the hand strap's
-    largest difference over the window around its peak force between this step and half
-    of it, both from the same checkpoint, times 4/3 (second order)."""
+    largest difference between this step and half of it, both from the same checkpoint,
+    times 4/3 (second order), over two windows: the start (the device let go at rest
+    while the hand already moves) and around the peak force; the larger is returned."""
     case = rollout.case
     time_s = case.motion.time_s
     n = len(time_s)
     if n < 3 or not len(rollout.layout[0]):
         # Nothing passive: every state is the prescribed path's own, exact at any step.
         return 0.0, 0.0, (0, n)
-    wrench = outputs[2]
-    force, _ = _hand_strap(case, positions, velocities, wrench)
+    force, _ = _hand_strap(case, positions, velocities, outputs[2])
     peak = int(np.argmax(force))
     period = float(np.median(np.diff(time_s)))
     width = max(10, int(round(ERROR_WINDOW_S / period)))
-    start = max(0, peak - width // 2)
-    checkpoint = start // CHECKPOINT_SAMPLES
+    checkpoints = {0: (0, min(n, width + 1))}
+    checkpoint = max(0, peak - width // 2) // CHECKPOINT_SAMPLES
     first = checkpoint * CHECKPOINT_SAMPLES
-    stop = min(n, max(peak + width // 2, first + width) + 1)
+    checkpoints[checkpoint] = (first, min(n, max(peak + width // 2, first + width) + 1))
     friction_cp, anchors_cp, regimes_cp = outputs[5]
-    runs = []
-    for factor in (1, 2):
-        q = positions.copy()
-        v = velocities.copy()
-        rollout_outputs = rollout.run(
-            first,
-            stop,
-            factor * steps,
-            q,
-            v,
-            friction_cp[checkpoint].copy(),
-            anchors_cp[checkpoint].copy(),
-            regimes_cp[checkpoint].copy(),
-            checkpoints=False,
-        )
-        runs.append(_hand_strap(case, q[first:stop], v[first:stop],
-                                rollout_outputs[2][first:stop]))  # fmt: skip
-    (f1, d1), (f2, d2) = runs
-    scale = 2.0**BDF_ORDER / (2.0**BDF_ORDER - 1.0)
-    return (
-        float(scale * np.max(np.abs(f1 - f2))),
-        float(scale * np.max(np.abs(d1 - d2))),
-        (first, stop),
-    )
+    worst = (0.0, 0.0, (0, min(n, width + 1)))
+    for checkpoint, (first, stop) in sorted(checkpoints.items()):
+        runs = []
+        for factor in (1, 2):
+            q = positions.copy()
+            v = velocities.copy()
+            window = rollout.run(
+                first,
+                stop,
+                factor * steps,
+                q,
+                v,
+                friction_cp[checkpoint].copy(),
+                anchors_cp[checkpoint].copy(),
+                regimes_cp[checkpoint].copy(),
+                checkpoints=False,
+            )
+            runs.append(_hand_strap(case, q[first:stop], v[first:stop], window[2][first:stop]))
+        (f1, d1), (f2, d2) = runs
+        scale = 2.0**BDF_ORDER / (2.0**BDF_ORDER - 1.0)
+        error_n = float(scale * np.max(np.abs(f1 - f2)))
+        error_m = float(scale * np.max(np.abs(d1 - d2)))
+        if error_n / ERROR_TOLERANCE_N + error_m / ERROR_TOLERANCE_M > (
+            worst[0] / ERROR_TOLERANCE_N + worst[1] / ERROR_TOLERANCE_M
+        ):
+            worst = (error_n, error_m, (first, stop))
+    return worst
 
 
 def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
@@ -302,7 +308,7 @@ def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
         diagnostics={
             "engine": "compiled",
             "time_step_s": step_s,
-            "steps": int(steps * (case.motion.samples - 1)),
+            "steps": int(steps * (case.motion.samples - 1) + LADDER),
             "step_requested": requested is not None,
             "step_halvings": halvings,
             "error_estimate_n": error_n,

@@ -57,6 +57,8 @@ from misalign.plant.tree._statics import _patch_wrenches
 
 # A sticking joint's residual per unit of its velocity (N per m/s or rad/s): v = 0.
 STICK_WEIGHT = 1e4
+# The start's ladder: the first step is split into steps from h / 2^LADDER up.
+LADDER = 5
 # Below this rotation (rad) the exponential map's first-order form is exact in doubles.
 SMALL_ANGLE = 1e-12
 
@@ -183,20 +185,28 @@ def _inertia_times(X_WB, rotational, b, x):
 
 
 @fast
-def _passive_state(x, order, h, layout, history, q_row, v_row, a_row, quaternion,
+def _bdf(order, ratio):
+    """(position: of q_n, of q_{n-1}, of h v_{n+1}; acceleration h a_{n+1}: of v_{n+1},
+    v_n, v_{n-1}) of variable-step BDF ``order`` (2, 1, or 0: the state at t_n held,
+    at rest), ``ratio`` = this step over the last."""
+    if order == 0:
+        return 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if order == 1:
+        return 1.0, 0.0, 1.0, 1.0, -1.0, 0.0
+    w = ratio
+    return ((1.0 + w) ** 2 / (1.0 + 2.0 * w), -w * w / (1.0 + 2.0 * w),
+            (1.0 + w) / (1.0 + 2.0 * w), (1.0 + 2.0 * w) / (1.0 + w), -(1.0 + w),
+            w * w / (1.0 + w))  # fmt: skip
+
+
+@fast
+def _passive_state(x, bdf, h, layout, history, q_row, v_row, a_row, quaternion,
                    friction_state):  # fmt: skip
     """The passive coordinates, velocities and accelerations at t_{n+1} from the unknown
-    velocities x by the BDF formula of ``order`` (1 or 2; 0: the state at t_n, at rest)
-    into the state rows."""
+    velocities x by the BDF coefficients ``bdf`` (``_bdf``) into the state rows."""
     kinds, q_starts, v_starts = layout[0], layout[1], layout[2]
     q_n, q_m, v_n, v_m, delta_n = history
-    if order == 2:
-        cq0, cq1, cv, ca0, ca1, ca2 = 4.0 / 3.0, -1.0 / 3.0, 2.0 / 3.0, 1.5, -2.0, 0.5
-    elif order == 0:
-        # The state as it is (the first sample): passive accelerations zero.
-        cq0, cq1, cv, ca0, ca1, ca2 = 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    else:
-        cq0, cq1, cv, ca0, ca1, ca2 = 1.0, 0.0, 1.0, 1.0, -1.0, 0.0
+    cq0, cq1, cv, ca0, ca1, ca2 = bdf
     k = 0
     for p in range(kinds.shape[0]):
         qs, vs = q_starts[p], v_starts[p]
@@ -230,14 +240,14 @@ def _passive_state(x, order, h, layout, history, q_row, v_row, a_row, quaternion
 
 
 @fast
-def _step_residual(x, order, h, layout, history, q_row, v_row, a_row, quaternion, tree, frames,
+def _step_residual(x, bdf, h, layout, history, q_row, v_row, a_row, quaternion, tree, frames,
                    bushings, inertia, rotational, gravity, joint_damping, friction_state,
                    moment_scale_m, work, acc, generalized, residual, wanted, skip_fixed,
                    patch_state):  # fmt: skip
     """The passive rows of the equations of motion at t_{n+1} for the unknown velocities
     x: generalized applied minus inertial forces (moments over moment_scale_m), less a
     sliding joint's friction; a sticking joint's row holds its velocity at zero."""
-    _passive_state(x, order, h, layout, history, q_row, v_row, a_row, quaternion,
+    _passive_state(x, bdf, h, layout, history, q_row, v_row, a_row, quaternion,
                    friction_state)  # fmt: skip
     _block_kinematics(q_row, v_row, 0, 1, True, tree, frames, work, skip_fixed, False)
     _patch_wrenches(bushings, work, patch_state)
@@ -342,6 +352,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
     p_columns, pv_columns, p_positions, p_rates = prescribed
     fixed_ready = np.bool_(False)
     steps_done = 0
+    h_last = 1.0
     # The first sample: the given state, its passive accelerations zero.
     for j in range(nq):
         q_row[0, j] = q_n[j]
@@ -356,7 +367,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                     qp, vp, ap = _hermite(0.0, span, p_positions[s, c], p_positions[s + 1, c],
                                           p_rates[s, c], p_rates[s + 1, c])  # fmt: skip
                     a_row[pv_columns[c]] = ap
-            _step_residual(x, np.int64(0), 1.0, layout, history, q_row,
+            _step_residual(x, _bdf(0, 1.0), 1.0, layout, history, q_row,
                            v_row, a_row, quaternion, tree, frames, bushings, inertia,
                            rotational, gravity, joint_damping, friction_state,
                            moment_scale_m, work, acc, generalized, r, wanted, fixed_ready,
@@ -371,10 +382,22 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                         checkpoint_friction, checkpoint_anchors, checkpoint_regimes)  # fmt: skip
             continue
         span = time_s[s] - time_s[s - 1]
-        h = span / steps_per_sample
-        for sub in range(steps_per_sample):
-            tau = (sub + 1.0) / steps_per_sample
-            order = 1 if steps_done == 0 else order_max
+        h_sample = span / steps_per_sample
+        # The first interval's first step is a ladder from h / 2^LADDER (each step at
+        # most twice the last, as BDF2's zero-stability asks), so that the start from
+        # rest, where the hand already moves, is resolved.
+        ladder = LADDER if s == first + 1 else 0
+        substeps = steps_per_sample + ladder
+        elapsed = 0.0
+        for sub in range(substeps):
+            if sub < ladder + 1 and ladder > 0:
+                h = h_sample / 2.0 ** (ladder - max(sub - 1, 0))
+            else:
+                h = h_sample
+            elapsed += h
+            tau = 1.0 if sub == substeps - 1 else elapsed / span
+            ratio = h / h_last if steps_done > 0 else 1.0
+            bdf = _bdf(np.int64(1) if steps_done == 0 else order_max, ratio)
             # The prescribed coordinates at t_{n+1} on their Hermite segment.
             for c in range(p_columns.shape[0]):
                 qp, vp, ap = _hermite(tau, span, p_positions[s - 1, c], p_positions[s, c],
@@ -388,7 +411,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                 width = 6 if kinds[p] == FLOATING else 1
                 for i in range(width):
                     vs = v_starts[p] + i
-                    x[k + i] = 2.0 * v_n[vs] - v_m[vs] if steps_done > 0 else v_n[vs]
+                    x[k + i] = v_n[vs] + ratio * (v_n[vs] - v_m[vs]) if steps_done > 0 else v_n[vs]
                     if friction_state[p] == 2:
                         x[k + i] = 0.0
                 k += width
@@ -403,7 +426,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                 previous_norm = np.inf
                 halvings = 0
                 for iteration in range(max_iterations):
-                    _step_residual(x, order, h, layout, history, q_row, v_row, a_row,
+                    _step_residual(x, bdf, h, layout, history, q_row, v_row, a_row,
                                    quaternion, tree, frames, bushings, inertia, rotational,
                                    gravity, joint_damping, friction_state, moment_scale_m,
                                    work, acc, generalized, r, wanted, fixed_ready,
@@ -433,7 +456,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                     if not have_jacobian or norm > 0.5 * previous_norm:
                         for j in range(nx):
                             x[j] += fd_step
-                            _step_residual(x, order, h, layout, history, q_row, v_row,
+                            _step_residual(x, bdf, h, layout, history, q_row, v_row,
                                            a_row, quaternion, tree, frames, bushings,
                                            inertia, rotational, gravity, joint_damping,
                                            friction_state, moment_scale_m, work, acc,
@@ -482,9 +505,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
             for p in range(passive):
                 if kinds[p] == FLOATING:
                     for i in range(3):
-                        delta_n[p, i] = (1.0 / 3.0 if order == 2 else 0.0) * delta_n[p, i] + (
-                            (2.0 / 3.0 if order == 2 else 1.0) * h * x[k + i]
-                        )
+                        delta_n[p, i] = (bdf[0] - 1.0) * delta_n[p, i] + bdf[2] * h * x[k + i]
                     k += 6
                 else:
                     k += 1
@@ -494,7 +515,8 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
             for j in range(nv):
                 v_m[j] = v_n[j]
                 v_n[j] = v_row[0, j]
-            if sub == steps_per_sample - 1:
+            h_last = h
+            if sub == substeps - 1:
                 # The patches step once per sample, as at the other levels: their law's
                 # discretisation is the recording's, never the integrator's step.
                 _commit_patches(s, count, patches, patch_slots, bushings, anchors,
