@@ -32,7 +32,9 @@ SECONDS_PER_SAMPLE = {"kinematic": 0.8e-6, "quasi-static": 2.5e-6}
 # against 28-62 ms rigid, CPU time, about five times as much over the five designs;
 # with bushing straps 49-71 ms against 7-46 ms, about three times).
 MOUNT_COST = {"rigid": 1.0, "strapped": 5.0}
-DYNAMIC_REAL_TIME_FACTOR = 20.0
+# Multiples of real time of a dynamic case, each run twice (the RUD-zero rerun): Drake's
+# Simulator ~20x; the compiled stepper 300-900x per run on the shipped designs.
+DYNAMIC_REAL_TIME_FACTOR = {"drake": 20.0, "compiled": 150.0}
 ROW_BYTES = 10_000
 
 
@@ -53,7 +55,8 @@ def case_count(study, subjects) -> int:
 def estimate(study, count: int, samples: int, duration_s: float, workers: int) -> dict:
     """{"cases", "seconds", "bytes"}: the time on ``workers`` and the rows' memory."""
     if study.level == "dynamic":
-        per_case = CASE_FIXED_S + duration_s / DYNAMIC_REAL_TIME_FACTOR
+        engine = getattr(study.settings, "engine", "drake")
+        per_case = CASE_FIXED_S + duration_s / DYNAMIC_REAL_TIME_FACTOR.get(engine, 20.0)
     else:
         mounts = study.mount_axis
         factor = sum(MOUNT_COST.get(mount, 1.0) for mount in mounts) / len(mounts)
