@@ -1,6 +1,9 @@
 """Shared fixtures: short motions and cases on the registry's cached plants."""
 
+import ast
 import dataclasses
+import functools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -60,6 +63,15 @@ def make_case(
         centre_mm=centre_mm,
         objective=objective,
     )
+
+
+@functools.cache
+def parsed_source(path):
+    """(text, ast tree) of a source file, read and parsed once per session: the layer
+    check (tests/test_layers.py) and the size rules (tests/test_tooling.py) both walk
+    every module of the package, and parsing is most of their time."""
+    text = Path(path).read_text()
+    return text, ast.parse(text, str(path))
 
 
 def run_study_command(argv):

@@ -14,6 +14,7 @@ import importlib
 from pathlib import Path
 
 import pytest
+from conftest import parsed_source
 
 PACKAGE = Path(__file__).resolve().parents[1] / "misalign"
 
@@ -61,7 +62,7 @@ def _exports(tree: ast.Module) -> dict[str, str]:
 def import_graph(root: Path = PACKAGE) -> dict[str, set[str]]:
     """Module -> the misalign modules it imports anywhere in its source."""
     modules = _modules(root)
-    trees = {name: ast.parse(path.read_text(), str(path)) for name, path in modules.items()}
+    trees = {name: parsed_source(path)[1] for name, path in modules.items()}
     exports = {name: _exports(tree) for name, tree in trees.items()}
     graph: dict[str, set[str]] = {}
     for name, tree in trees.items():
@@ -161,13 +162,20 @@ def test_every_module_belongs_to_a_layer():
         layer_of(module)
 
 
-def test_layers_import_only_from_earlier_layers():
-    violations = layer_violations(import_graph())
+@pytest.fixture(scope="module")
+def package_graph():
+    """The package's import graph, read once for the two checks on it (parsing every
+    module is most of their time)."""
+    return import_graph()
+
+
+def test_layers_import_only_from_earlier_layers(package_graph):
+    violations = layer_violations(package_graph)
     assert not violations, "\n".join(violations)
 
 
-def test_no_import_cycle_function_level_imports_included():
-    found = cycles(import_graph())
+def test_no_import_cycle_function_level_imports_included(package_graph):
+    found = cycles(package_graph)
     assert not found, "\n".join(" <-> ".join(component) for component in found)
 
 

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import parsed_source
 
 REPO = Path(__file__).resolve().parents[1]
 MAX_MODULE_LINES = 450
@@ -26,16 +27,19 @@ def test_no_module_over_the_limit():
     long = [
         f"{path.relative_to(REPO)}: {n} lines"
         for path in _sources()
-        if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES
+        if (n := len(parsed_source(path)[0].splitlines())) > MAX_MODULE_LINES
     ]
     assert not long, "split these along their seams:\n" + "\n".join(long)
 
 
-def long_functions(source: str, name: str = "<source>") -> list[str]:
-    """Functions over the limit whose body does not say why (a ``# Long:`` comment)."""
+def long_functions(
+    source: str, name: str = "<source>", tree: ast.Module | None = None
+) -> list[str]:
+    """Functions over the limit whose body does not say why (a ``# Long:`` comment);
+    ``tree`` is the source's, when it was parsed already."""
     lines = source.splitlines()
     found = []
-    for node in ast.walk(ast.parse(source)):
+    for node in ast.walk(tree or ast.parse(source)):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
             length = node.end_lineno - node.lineno + 1
             body = "\n".join(lines[node.lineno - 1 : node.end_lineno])
@@ -48,7 +52,9 @@ def test_no_long_function_without_a_reason():
     found = [
         entry
         for path in _sources()
-        for entry in long_functions(path.read_text(), str(path.relative_to(REPO)))
+        for entry in long_functions(
+            parsed_source(path)[0], str(path.relative_to(REPO)), parsed_source(path)[1]
+        )
     ]
     assert not found, "shorten these or say why they are long (# Long: ...):\n" + "\n".join(found)
 
