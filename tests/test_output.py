@@ -5,6 +5,7 @@ each step of the swap, staging left behind (misalign.runs._output)."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -33,9 +34,22 @@ def _run(out, **extra):
     assert status == 0, stderr
 
 
-def test_a_recording_inside_the_output_directory_is_never_deleted(tmp_path):
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    """A directory the study command wrote (the default study), made once: each test
+    below works on its own copy of it."""
+    out = tmp_path_factory.mktemp("written") / "out"
     _run(out)
+    return out
+
+
+def _copy_of(written, out):
+    shutil.copytree(written, out, symlinks=True)
+    return out
+
+
+def test_a_recording_inside_the_output_directory_is_never_deleted(written, tmp_path):
+    out = _copy_of(written, tmp_path / "out")
     recording = out / "my_recording.csv"
     recording.write_bytes(SHIPPED.read_bytes())
     # The directory now holds a file misalign did not write, and the run's own input.
@@ -45,9 +59,8 @@ def test_a_recording_inside_the_output_directory_is_never_deleted(tmp_path):
     assert recording.read_bytes() == SHIPPED.read_bytes()
 
 
-def test_an_input_inside_a_directory_misalign_wrote_is_refused(tmp_path):
-    out = tmp_path / "out"
-    _run(out)
+def test_an_input_inside_a_directory_misalign_wrote_is_refused(written, tmp_path):
+    out = _copy_of(written, tmp_path / "out")
     inner = out / "inputs"
     inner.mkdir()
     recording = inner / "trial.csv"
@@ -67,9 +80,8 @@ def test_a_single_study_does_not_replace_a_study_files_results(tmp_path):
     assert (out / "journal" / "batch-0.json").read_text() == "[]\n"
 
 
-def test_a_symbolic_link_is_refused_and_its_target_kept(tmp_path):
-    target = tmp_path / "target"
-    _run(target)
+def test_a_symbolic_link_is_refused_and_its_target_kept(written, tmp_path):
+    target = _copy_of(written, tmp_path / "target")
     before = (target / "summary.json").read_bytes()
     link = tmp_path / "link"
     link.symlink_to(target)
