@@ -91,7 +91,9 @@ def human_led(tmp_path_factory):
 # ---- A. the stresses and the flag -----------------------------------------------------
 
 
-@pytest.mark.parametrize("case", ["robot_led", "human_led"])
+# Robot-led checks the same formulas on both straps in the fast loop; the human-led
+# quasi-static run of the whole shipped trial is slow.
+@pytest.mark.parametrize("case", ["robot_led", pytest.param("human_led", marks=pytest.mark.slow)])
 def test_shear_and_pressure_metrics_are_their_closed_forms_from_the_timeseries(case, request):
     """A strap that acts at a point (a bushing, or the rigid mount's load on the forearm)
     spreads its load on the cuff's contact area (misalign.levels._stresses): pressure
@@ -194,6 +196,7 @@ def test_shipped_trial_robot_led_is_flagged_by_the_rigid_mounts_moment(robot_led
     }
 
 
+@pytest.mark.slow
 def test_shipped_trial_human_led_is_flagged_by_the_hand_straps_pressure(human_led):
     """Human-led the device hangs on both straps; the hand cuff's most loaded element
     reaches about 6.1 kPa (the tightening included), above the 4.0 kPa discomfort

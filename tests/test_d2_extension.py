@@ -47,7 +47,15 @@ MODELS = {
 }
 
 
-@pytest.fixture(scope="module", params=list(MODELS))
+# The fitted rational law costs seconds to fit: the fast loop checks the rational family's
+# extension on the published laws and a fitted domain on the fitted polynomial.
+@pytest.fixture(
+    scope="module",
+    params=[
+        pytest.param(name, marks=pytest.mark.slow) if name == "fitted-rational" else name
+        for name in MODELS
+    ],
+)
 def model(request):
     return MODELS[request.param]()
 

@@ -93,6 +93,7 @@ def test_extrapolating_into_the_valley_is_refused_by_the_plausible_range(offset_
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow  # the domain fraction and the policy: the valley test above, in the fast loop
 def test_the_shipped_trial_is_inside_the_domain(tmp_path):
     status, _, stderr = run(["--design", "fixed_axis", "--out", tmp_path])
     assert status == 0 and "outside its domain" not in stderr

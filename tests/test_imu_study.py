@@ -54,10 +54,12 @@ SENSORS = {
 
 @pytest.mark.parametrize(
     "encoding,calibration",
+    # One study end to end in the fast loop; the quaternion encoding and the neutral
+    # calibration are checked in-process by tests/test_imu.py and tests/test_trajectory.py.
     [
         ("ZYX", ["--neutral-window", "0:1.5"]),
-        ("wxyz", ["--neutral-window", "0:1.5"]),
-        ("ZYX", ["--neutral-calibration-s", "1.5"]),
+        pytest.param("wxyz", ["--neutral-window", "0:1.5"], marks=pytest.mark.slow),
+        pytest.param("ZYX", ["--neutral-calibration-s", "1.5"], marks=pytest.mark.slow),
     ],
 )
 def test_two_imus_give_back_the_wrist_angles_that_moved_them(encoding, calibration, tmp_path):
