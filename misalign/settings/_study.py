@@ -125,7 +125,7 @@ class StudySettings:
     # Drake's takes half its explicit stability limit. Given: used as it is (the compiled
     # engine still reports its error estimate).
     time_step_s: float | None = bounded(
-        None, 1e-5, 0.1, unit="s", why="below 1e-5 s a dynamic run takes hours"
+        None, 1e-5, 0.1, unit="s", flag="--dt", why="below 1e-5 s a dynamic run takes hours"
     )
     # How timeseries is written: "csv" (timeseries.csv) or "parquet" (timeseries.parquet,
     # columnar and typed, for long recordings).
