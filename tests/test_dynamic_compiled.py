@@ -175,9 +175,7 @@ def test_the_stepper_follows_drakes_simulator_over_the_registry(design, mount, h
     # 0.027 rad strapped); motor efforts to the strap's bar, 0.05 N or N m (active_d2's
     # centre slide carries the hand strap's axial force: 0.044 N in that transient).
     motion = short_motion(duration_s=2.0, cycles=1)
-    case = make_case(
-        design, motion, mode=mode, mount=mount, strap_model="bushing", human=human
-    )
+    case = make_case(design, motion, mode=mode, mount=mount, strap_model="bushing", human=human)
     force, displacement, passive, effort, _ = _against_drake(case, 5e-4)
     assert force < 0.05
     assert displacement < 5e-6
@@ -261,7 +259,9 @@ def test_the_error_estimate_halves_the_step_until_it_is_within_tolerance(motion)
     coarse = step_dynamics(coarse_case)
     assert coarse.diagnostics["step_requested"]
     assert coarse.diagnostics["time_step_s"] == pytest.approx(0.01)  # one per sample
-    default = step_dynamics(make_case("fixed_axis", motion, mode="human-led", strap_model="bushing"))
+    default = step_dynamics(
+        make_case("fixed_axis", motion, mode="human-led", strap_model="bushing")
+    )
     d = default.diagnostics
     assert d["error_estimate_n"] <= ERROR_TOLERANCE_N
     assert d["error_estimate_m"] <= ERROR_TOLERANCE_M
@@ -308,9 +308,7 @@ def test_robot_led_on_a_rigid_mount_is_the_prescribed_path_exactly(motion):
 
 
 def test_the_engine_setting_picks_the_path(motion):
-    case = make_case(
-        "fixed_axis", motion, mode="human-led", strap_model="bushing", engine="drake"
-    )
+    case = make_case("fixed_axis", motion, mode="human-led", strap_model="bushing", engine="drake")
     assert "engine" not in evaluate(case, "dynamic").diagnostics
     case = make_case("fixed_axis", motion, mode="human-led", strap_model="bushing")
     assert evaluate(case, "dynamic").diagnostics["engine"] == "compiled"

@@ -62,11 +62,15 @@ def prescribed_columns(case: StudyCase):
     p_columns = np.array([j.position_start() for j in joints], dtype=np.int64)
     v_columns = np.array([j.velocity_start() for j in joints], dtype=np.int64)
     return (
-        p_columns,
-        v_columns,
-        np.ascontiguousarray(q[:, p_columns]),
-        np.ascontiguousarray(v[:, v_columns]),
-    ), q, v
+        (
+            p_columns,
+            v_columns,
+            np.ascontiguousarray(q[:, p_columns]),
+            np.ascontiguousarray(v[:, v_columns]),
+        ),
+        q,
+        v,
+    )
 
 
 def steps_per_sample(time_s, time_step_s: float | None) -> int:
@@ -161,10 +165,17 @@ class _Rollout:
                 f"{MAX_ITERATIONS} Newton iterations (step "
                 f"{1e3 * self.step_s(steps):.3g} ms): lower time_step_s"
             )
-        return generalized, iterations, wrench, samples, pressure_map, (
-            friction_out,
-            anchors_out,
-            regimes_out,
+        return (
+            generalized,
+            iterations,
+            wrench,
+            samples,
+            pressure_map,
+            (
+                friction_out,
+                anchors_out,
+                regimes_out,
+            ),
         )
 
     def step_s(self, steps: int) -> float:
@@ -333,8 +344,12 @@ def describe_step(diagnostics: dict) -> str:
             f"dynamic level: Drake's Simulator, {steps} steps of {step_ms:.3g} ms "
             f"(explicit stability limit {limit_ms:.3g} ms), no error estimate"
         )
-    chosen = "as requested" if diagnostics.get("step_requested") else (
-        f"after {diagnostics.get('step_halvings', 0)} halving(s) from {1e3 * MAX_STEP_S:g} ms"
+    chosen = (
+        "as requested"
+        if diagnostics.get("step_requested")
+        else (
+            f"after {diagnostics.get('step_halvings', 0)} halving(s) from {1e3 * MAX_STEP_S:g} ms"
+        )
     )
     start_s, end_s = diagnostics.get("error_window_s", (0.0, 0.0))
     verdict = "within" if diagnostics.get("error_within_tolerance") else "NOT within"

@@ -57,9 +57,7 @@ class StudySettings:
     # (its cuff as a contact patch over the limb: pressure, skin friction, stick and
     # slip, lift-off; misalign.plant.straps).
     strap_model: str = "patch"
-    # The dynamic level's engine: "compiled" (misalign's implicit stepper on the compiled
-    # tree, its step's error estimated) or "drake" (Drake's Simulator, discrete SAP: the
-    # oracle, slower, explicit in the straps; no Coulomb friction).
+    # Dynamic level: "compiled" (misalign's implicit stepper) or "drake" (the oracle).
     engine: str = "compiled"
     # The human wrist model (misalign.plant.humans): "yu_xu" (the paper's sliding centre),
     # "two_row" (OpenSim's radiocarpal + midcarpal rows) or "fixed_pivot" (one fixed
@@ -120,10 +118,7 @@ class StudySettings:
     gravity_in_forearm_m_s2: tuple[float, float, float] | None = bounded(
         None, -30.0, 30.0, unit="m/s^2", why="each component: up to 3 g"
     )
-    # Dynamic level's step. None: the compiled engine takes the sample interval in steps
-    # of at most 10 ms and halves them until its error estimate is within tolerance;
-    # Drake's takes half its explicit stability limit. Given: used as it is (the compiled
-    # engine still reports its error estimate).
+    # Dynamic step; None: error-controlled (compiled) or half the stability limit (drake).
     time_step_s: float | None = bounded(
         None, 1e-5, 0.1, unit="s", flag="--dt", why="below 1e-5 s a dynamic run takes hours"
     )
@@ -356,15 +351,12 @@ def validate(settings: StudySettings, where="settings"):
         raise SettingsError(
             f"{where}: field level must be one of {', '.join(LEVELS)}, got {settings.level!r}"
         )
-    if settings.strap_model not in STRAP_MODELS:
-        raise SettingsError(
-            f"{where}: field strap_model must be one of {', '.join(STRAP_MODELS)}, "
-            f"got {settings.strap_model!r}"
-        )
-    if settings.engine not in ENGINES:
-        raise SettingsError(
-            f"{where}: field engine must be one of {', '.join(ENGINES)}, got {settings.engine!r}"
-        )
+    for name, allowed in (("strap_model", STRAP_MODELS), ("engine", ENGINES)):
+        if getattr(settings, name) not in allowed:
+            raise SettingsError(
+                f"{where}: field {name} must be one of {', '.join(allowed)}, "
+                f"got {getattr(settings, name)!r}"
+            )
     if settings.posture not in POSTURES:
         raise SettingsError(
             f"{where}: field posture must be one of {', '.join(POSTURES)}, got {settings.posture!r}"
