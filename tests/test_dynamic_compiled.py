@@ -341,6 +341,6 @@ def test_energy_never_grows_without_a_drive(amplitude, damping):
     rollout.initial_q[fe.position_start()] += np.radians(5.0 * amplitude)
     rollout.initial_v[fe.velocity_start()] = damping
     positions, velocities, outputs, _ = rollout.full(1)
-    _, stretch = _stepper._hand_strap(case, positions, velocities, outputs[2])
+    stretch = outputs[6][:, 1]
     assert np.all(np.isfinite(stretch))
     assert stretch[len(stretch) // 2 :].max() <= stretch[: len(stretch) // 2].max() + 1e-9

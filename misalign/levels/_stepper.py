@@ -41,10 +41,11 @@ MAX_STEP_S = 0.01
 ERROR_TOLERANCE_N = 0.02
 ERROR_TOLERANCE_M = 2e-6
 MAX_HALVINGS = 4
-ERROR_WINDOW_S = 0.5
-# Newton on each step: converged below a millionth of a newton (moments over the
-# quasi-static level's lever), as the quasi-static balance: a few nanometres of a strap.
-TOLERANCE_N = 1e-6
+ERROR_WINDOW_S = 0.25
+# Newton on each step: converged below ten micronewtons (moments over the quasi-static
+# level's lever). Against 1e-6 N on the shipped trial: 8e-6 N and 2 nm on the hand
+# strap, for 2.5 evaluations a step instead of 3.1.
+TOLERANCE_N = 1e-5
 MAX_ITERATIONS = 40
 # Finite-difference step of the Jacobian in the unknown velocities (m/s, rad/s).
 VELOCITY_STEP = 1e-6
@@ -102,12 +103,14 @@ class _Rollout:
 
             self.anchors, self.regimes = initial_state(tree.patches)
         self.friction_start = np.where(friction > 0.0, 2, 0).astype(np.int64)
+        self.wanted, self.inertia, self.tree_inner = _what_moves(case, kinds, v_starts)
         self.bushings = tree.bushings + (np.zeros((1, max(len(tree.bushing_slots), 1), 6)),)
 
     def run(self, first, stop, steps, positions, velocities, friction_state, anchors, regimes,
             checkpoints=None):  # fmt: skip
         """Step samples first..stop-1 (positions[first], velocities[first] given);
-        returns (generalized, iterations, wrench, samples, pressure map, checkpoints)."""
+        returns (generalized, iterations, wrench, samples, pressure map, checkpoints,
+        the hand strap's (N, 2) |force| N and |displacement| m)."""
         from misalign.plant.straps._patch import NS
 
         case, tree = self.case, self.case.tree
@@ -122,6 +125,7 @@ class _Rollout:
         friction_out = np.zeros((slots, len(friction_state)), dtype=np.int64)
         anchors_out = np.zeros((slots,) + anchors.shape)
         regimes_out = np.zeros((slots,) + regimes.shape, dtype=np.int64)
+        strap = np.zeros((n, 2))
         failed = dynamic_rollout(
             case.motion.time_s,
             np.int64(steps),
@@ -134,7 +138,7 @@ class _Rollout:
             tree.tree,
             tree.frames,
             self.bushings,
-            tree.inertia,
+            self.inertia,
             tree.rotational_inertia,
             tree.gravity,
             tree.joint_damping,
@@ -157,6 +161,10 @@ class _Rollout:
             friction_out,
             anchors_out,
             regimes_out,
+            self.wanted,
+            self.tree_inner,
+            np.int64(tree.bushing(case.system.hand_strap)),
+            strap,
         )
         if failed >= 0:
             raise EvaluationError(
@@ -176,6 +184,7 @@ class _Rollout:
                 anchors_out,
                 regimes_out,
             ),
+            strap,
         )
 
     def step_s(self, steps: int) -> float:
@@ -197,29 +206,33 @@ class _Rollout:
         return positions, velocities, outputs, (anchors, regimes)
 
 
-def _hand_strap(case: StudyCase, q, v, wrench):
-    """(|force| N, |displacement| m) of the hand strap at the states (one compiled pass,
-    the patches' wrenches given)."""
-    from misalign.plant.tree._patches import PatchPath
-    from misalign.plant.tree._tree import evaluate_states
-
+def _what_moves(case: StudyCase, kinds, v_starts):
+    """(wanted rows, inertia with zero mass off their subtrees, the tree with ``fixed``
+    on every body the passive coordinates do not move) for the kernel: the rows the
+    stepper reads are the passive joints' and the motors'; a body outside all their
+    subtrees loads none of them, and a body no passive joint carries stays where the
+    step's prescribed coordinates put it through a step's Newton iterations."""
     tree = case.tree
-    path = None
-    if tree.patch_slots:
-        path = PatchPath(wrench, np.zeros((len(q), 1, 1)), np.zeros(1), np.zeros(1), np.zeros(1))
-    loads = evaluate_states(
-        tree,
-        q,
-        v,
-        [tree.bushing(case.system.hand_strap)],
-        velocities=[],
-        compiled=True,
-        patch_path=path,
-    )
-    return (
-        np.linalg.norm(loads.force[:, 0], axis=1),
-        np.linalg.norm(loads.displacement[:, 0], axis=1),
-    )
+    wanted = np.zeros(tree.nv, dtype=np.bool_)
+    passive_rows = np.zeros(tree.nv, dtype=np.bool_)
+    for start, kind in zip(v_starts, kinds):
+        passive_rows[start : start + (6 if kind == 3 else 1)] = True
+    wanted |= passive_rows
+    wanted[case.motor_velocity_indices()] = True
+    parent, joint_type, joint_v = tree.tree[0], tree.tree[1], tree.tree[3]
+    widths = {0: 0, 1: 1, 2: 1, 3: 6}
+    nb = len(parent)
+    relevant = np.zeros(nb, dtype=np.bool_)
+    carried = np.zeros(nb, dtype=np.bool_)
+    for b in range(nb):  # topological order: parents first
+        rows = slice(joint_v[b], joint_v[b] + widths[int(joint_type[b])])
+        up = parent[b]
+        relevant[b] = bool(wanted[rows].any()) or (up >= 0 and relevant[up])
+        carried[b] = bool(passive_rows[rows].any()) or (up >= 0 and carried[up])
+    mass, com = tree.inertia
+    inertia = (np.where(relevant, mass, 0.0), com)
+    inner = tree.tree[:9] + ((~carried) | tree.tree[9],) + tree.tree[10:]
+    return wanted, inertia, inner
 
 
 def estimate_error(rollout: _Rollout, steps, positions, velocities, outputs):
@@ -233,8 +246,7 @@ def estimate_error(rollout: _Rollout, steps, positions, velocities, outputs):
     if n < 3 or not len(rollout.layout[0]):
         # Nothing passive: every state is the prescribed path's own, exact at any step.
         return 0.0, 0.0, (0, n)
-    force, _ = _hand_strap(case, positions, velocities, outputs[2])
-    peak = int(np.argmax(force))
+    peak = int(np.argmax(outputs[6][:, 0]))
     period = float(np.median(np.diff(time_s)))
     width = max(10, int(round(ERROR_WINDOW_S / period)))
     checkpoints = {0: (0, min(n, width + 1))}
@@ -259,8 +271,8 @@ def estimate_error(rollout: _Rollout, steps, positions, velocities, outputs):
                 regimes_cp[checkpoint].copy(),
                 checkpoints=False,
             )
-            runs.append(_hand_strap(case, q[first:stop], v[first:stop], window[2][first:stop]))
-        (f1, d1), (f2, d2) = runs
+            runs.append(window[6][first:stop])
+        (f1, d1), (f2, d2) = runs[0].T, runs[1].T
         scale = 2.0**BDF_ORDER / (2.0**BDF_ORDER - 1.0)
         error_n = float(scale * np.max(np.abs(f1 - f2)))
         error_m = float(scale * np.max(np.abs(d1 - d2)))
@@ -291,7 +303,7 @@ def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
             )
         steps *= 2
         halvings += 1
-    generalized, iterations, wrench, samples, pressure_map, _ = outputs
+    generalized, iterations, wrench, samples, pressure_map = outputs[:5]
     efforts = np.zeros((case.motion.samples, len(case.system.motor_joints)))
     if case.system.drive == "driven":
         # What the motors supply: the generalized force the rest leaves on their rows.

@@ -98,7 +98,8 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                     fd_step, generalized_out, iterations, friction_state, patches,
                     patch_slots, anchors, regimes, wrench_out, samples_out, pressure_map,
                     checkpoint_every, checkpoint_friction, checkpoint_anchors,
-                    checkpoint_regimes):  # fmt: skip
+                    checkpoint_regimes, wanted, tree_inner, strap_slot,
+                    strap_out):  # fmt: skip
     """Step the plant from sample ``first`` to sample ``stop - 1``,
     ``steps_per_sample`` implicit steps per sample interval.
 
@@ -114,6 +115,15 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
     in ``misalign.plant.tree._statics.quasi_static_balance``; every
     ``checkpoint_every`` samples the friction and patch states go into the checkpoint
     arrays (so that a window can be stepped again from there).
+
+    ``wanted``: the velocities whose rows are needed (the passive ones and the motors');
+    ``inertia``'s masses may be zero on bodies outside their subtrees (their loads never
+    reach those rows). ``tree_inner``: the tree with ``fixed`` true on every body the
+    passive coordinates do not move, for a step's evaluations after its first (those
+    bodies' poses and velocities are the step's prescribed ones, already computed).
+
+    ``strap_out`` (N, 2) receives |force| (N) and |p_AoCo| (m) of bushing slot
+    ``strap_slot`` (the hand strap) at each sample, for the error estimate.
 
     The first step from ``first`` is BDF1, the others BDF``order_max``. Returns the
     first sample whose step Newton's method did not converge, or -1.
@@ -134,7 +144,6 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
     v_row = np.empty((1, nv))
     a_row = np.zeros(nv)
     generalized = np.empty((1, nv))
-    wanted = np.ones(nv, dtype=np.bool_)
     q_n = positions[first].copy()
     q_m = positions[first].copy()
     v_n = velocities[first].copy()
@@ -196,6 +205,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                             pressure_map)  # fmt: skip
             for j in range(nv):
                 generalized_out[s, j] = generalized[0, j]
+            _record_strap(s, strap_slot, work, strap_out)
             _checkpoint(s, first, checkpoint_every, friction_state, anchors, regimes,
                         checkpoint_friction, checkpoint_anchors, checkpoint_regimes)  # fmt: skip
             continue
@@ -244,11 +254,17 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                 previous_norm = np.inf
                 halvings = 0
                 for iteration in range(max_iterations):
+                    # A step's first evaluation moves the prescribed bodies to t_{n+1};
+                    # the others move only what the passive coordinates carry.
+                    first_evaluation = iteration == 0 and _switch_pass == 0
+                    step_tree = tree if first_evaluation else tree_inner
+                    skip = fixed_ready if first_evaluation else np.bool_(True)
                     _step_residual(x, bdf, h, layout, history, q_row, v_row, a_row,
-                                   quaternion, tree, frames, bushings, inertia, rotational,
-                                   gravity, joint_damping, friction_state, moment_scale_m,
-                                   work, acc, generalized, r, wanted, fixed_ready,
+                                   quaternion, step_tree, frames, bushings, inertia,
+                                   rotational, gravity, joint_damping, friction_state,
+                                   moment_scale_m, work, acc, generalized, r, wanted, skip,
                                    patch_state)  # fmt: skip
+                    fixed_ready = np.bool_(True)
                     iterations[s] += 1
                     norm = 0.0
                     for j in range(nx):
@@ -275,10 +291,10 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                         for j in range(nx):
                             x[j] += fd_step
                             _step_residual(x, bdf, h, layout, history, q_row, v_row,
-                                           a_row, quaternion, tree, frames, bushings,
+                                           a_row, quaternion, tree_inner, frames, bushings,
                                            inertia, rotational, gravity, joint_damping,
                                            friction_state, moment_scale_m, work, acc,
-                                           generalized, r_probe, wanted, fixed_ready,
+                                           generalized, r_probe, wanted, np.bool_(True),
                                            patch_state)  # fmt: skip
                             x[j] -= fd_step
                             for i in range(nx):
@@ -346,9 +362,20 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
         for j in range(nv):
             velocities[s, j] = v_n[j]
             generalized_out[s, j] = generalized[0, j]
+        _record_strap(s, strap_slot, work, strap_out)
         _checkpoint(s, first, checkpoint_every, friction_state, anchors, regimes,
                     checkpoint_friction, checkpoint_anchors, checkpoint_regimes)  # fmt: skip
     return -1
+
+
+@fast
+def _record_strap(s, slot, work, strap_out):
+    """|force| and |displacement| of a bushing slot from the last evaluation."""
+    strap = work[6]
+    f = np.sqrt(strap[slot, 0, 3] ** 2 + strap[slot, 0, 4] ** 2 + strap[slot, 0, 5] ** 2)
+    p = np.sqrt(strap[slot, 0, 0] ** 2 + strap[slot, 0, 1] ** 2 + strap[slot, 0, 2] ** 2)
+    strap_out[s, 0] = f
+    strap_out[s, 1] = p
 
 
 @fast
