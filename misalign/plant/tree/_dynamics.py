@@ -148,6 +148,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
     q_m = positions[first].copy()
     v_n = velocities[first].copy()
     v_m = velocities[first].copy()
+    v_mm = velocities[first].copy()
     delta_n = np.zeros((max(passive, 1), 3))
     history = (q_n, q_m, v_n, v_m, delta_n)
     x = np.zeros(nx)
@@ -180,6 +181,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
     fixed_ready = np.bool_(False)
     steps_done = 0
     h_last = 1.0
+    h_last2 = 1.0
     # The first sample: the given state, its passive accelerations zero.
     for j in range(nq):
         q_row[0, j] = q_n[j]
@@ -233,13 +235,23 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                 q_row[0, p_columns[c]] = qp
                 v_row[0, pv_columns[c]] = vp
                 a_row[pv_columns[c]] = ap
-            # Start from the velocities extrapolated from the last two steps.
+            # Start from the velocities extrapolated through the last three steps
+            # (Lagrange, at their times).
+            h1, h2 = h_last, h_last2
+            L0 = (h + h1) * (h + h1 + h2) / (h1 * (h1 + h2))
+            L1 = -h * (h + h1 + h2) / (h1 * h2)
+            L2 = h * (h + h1) / ((h1 + h2) * h2)
             k = 0
             for p in range(passive):
                 width = 6 if kinds[p] == FLOATING else 1
                 for i in range(width):
                     vs = v_starts[p] + i
-                    x[k + i] = v_n[vs] + ratio * (v_n[vs] - v_m[vs]) if steps_done > 0 else v_n[vs]
+                    if steps_done > 1:
+                        x[k + i] = L0 * v_n[vs] + L1 * v_m[vs] + L2 * v_mm[vs]
+                    elif steps_done == 1:
+                        x[k + i] = v_n[vs] + ratio * (v_n[vs] - v_m[vs])
+                    else:
+                        x[k + i] = v_n[vs]
                     if friction_state[p] == 2:
                         x[k + i] = 0.0
                 k += width
@@ -347,8 +359,10 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                 q_m[j] = q_n[j]
                 q_n[j] = q_row[0, j]
             for j in range(nv):
+                v_mm[j] = v_m[j]
                 v_m[j] = v_n[j]
                 v_n[j] = v_row[0, j]
+            h_last2 = h_last
             h_last = h
             if sub == substeps - 1:
                 # The patches step once per sample, as at the other levels: their law's
