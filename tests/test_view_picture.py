@@ -352,17 +352,24 @@ def settled_render(client, height, width, timeout_s=120.0):
         previous = image if drawn else None
 
 
+def test_a_headless_client_renders_at_a_fixed_pixel_ratio():
+    # viser lowers an adaptive pixel ratio after a few seconds of slow (SwiftShader)
+    # frames: two renders compared pixel for pixel must not straddle that.
+    live = browser.LiveClient("http://127.0.0.1:8080")
+    assert live.url == "http://127.0.0.1:8080/?fixedDpr=1"
+    assert browser.fixed_pixel_ratio_url("http://h:1/?a=b&fixedDpr=2", 1.5) == (
+        "http://h:1/?a=b&fixedDpr=1.5"
+    )
+    assert browser.LiveClient("http://h:1/", pixel_ratio=None).url == "http://h:1/"
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=False,
-    reason="order-dependent: passes alone, fails after this file's other viewer tests "
-    "(2289 of 31169 label pixels outside their rectangles); not understood yet, issue 20 "
-    "stays open for it",
-)
 def test_the_browser_draws_the_labels_in_their_rectangles(chromium):
     """Every design side by side: the pixels a label changes lie in the rectangle the
     layout gave it (so, the rectangles being apart, no two labels overlap on the
-    screen), and every rectangle has its label's pixels."""
+    screen), and every rectangle has its label's pixels. The renders compared are at
+    one resolution (the client's pixel ratio is fixed: ``LiveClient``), or every edge
+    of the scene would count as a label's."""
     runs = run_study(StudySettings(design="all", strap_model="bushing"))
     viewer = started(runs=runs)
     live = None

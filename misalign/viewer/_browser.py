@@ -1,7 +1,9 @@
 """Headless Chromium for offscreen frames and browser tests: no display needed.
 
 WebGL runs in software (SwiftShader). Every launch gets a fresh, temporary profile
-(--user-data-dir) that is deleted afterwards, and every process is killed on exit.
+(--user-data-dir) that is deleted afterwards, and every process is killed on exit. A
+client kept connected renders at a fixed pixel ratio (``fixed_pixel_ratio_url``): viser
+would lower it part-way through a sequence of renders.
 
     screenshot_url(url, "frame.png")            # one frame of a page
     screenshot_html(html_text, "frame.png")     # a self-contained page, from disk
@@ -15,6 +17,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+import urllib.parse
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +47,13 @@ WINDOW = (1280, 800)
 # Virtual time for the page to load the viewer and draw: viser's client decodes the
 # embedded scene, builds it and renders within this budget under SwiftShader.
 VIRTUAL_TIME_BUDGET_MS = 6000
+# viser's client lowers its renderer's pixel ratio (to 0.875, then 0.75 of the window's)
+# after 2.5 s of consecutive frames below ~38 FPS, which SwiftShader's always are while
+# renders are asked for: a headless client's renders would change resolution part-way
+# through a sequence of them (every edge of the scene moves between two renders meant to
+# differ only in a label; a PNG settles at whichever resolution it reached). The page's
+# ``fixedDpr`` parameter turns that off; this is headless Chromium's own ratio.
+HEADLESS_PIXEL_RATIO = 1.0
 
 
 class BrowserError(RuntimeError):
@@ -131,11 +141,29 @@ def screenshot_html(html, path, **options) -> Path:
         return screenshot_url(page.as_uri(), path, **options)
 
 
-class LiveClient:
-    """A headless Chromium kept open on a URL (e.g. a live viser server); kill on exit."""
+def fixed_pixel_ratio_url(url, ratio=HEADLESS_PIXEL_RATIO) -> str:
+    """url of a viser page with its renderer's pixel ratio fixed at ``ratio`` (viser's
+    ``fixedDpr`` query parameter; any other parameter kept)."""
+    parts = urllib.parse.urlsplit(url)
+    query = [
+        (key, value)
+        for key, value in urllib.parse.parse_qsl(parts.query, keep_blank_values=True)
+        if key != "fixedDpr"
+    ]
+    query.append(("fixedDpr", f"{float(ratio):g}"))
+    return urllib.parse.urlunsplit(
+        parts._replace(path=parts.path or "/", query=urllib.parse.urlencode(query))
+    )
 
-    def __init__(self, url, *, window=WINDOW, log_console=False):
-        self.url = url
+
+class LiveClient:
+    """A headless Chromium kept open on a URL (e.g. a live viser server); kill on exit.
+
+    ``pixel_ratio``: the viser page's renderer pixel ratio, fixed (``None``: viser's
+    adaptive one, which drops under SwiftShader while renders are taken)."""
+
+    def __init__(self, url, *, window=WINDOW, log_console=False, pixel_ratio=HEADLESS_PIXEL_RATIO):
+        self.url = url if pixel_ratio is None else fixed_pixel_ratio_url(url, pixel_ratio)
         self.window = window
         self.log_console = log_console
         self.process = None
