@@ -56,9 +56,22 @@ def evaluate_case(
         plant_trajectory = evaluate(case, level, report=report)
         loads = read_loads(case, plant_trajectory)
     metrics = study_metrics(case.motion, loads, case.settings, case.centre_offset_mm)
+    metrics.update(step_metrics(plant_trajectory.diagnostics))
     if check_finite:
         refuse_non_finite(case.design, level, case.motion, loads, metrics)
     return CaseResult(level=level, plant_trajectory=plant_trajectory, loads=loads, metrics=metrics)
+
+
+def step_metrics(diagnostics: dict) -> dict:
+    """The compiled dynamic stepper's step and error estimate as metrics (a study
+    file's rows keep them), or nothing for the other levels and engines."""
+    if diagnostics.get("engine") != "compiled":
+        return {}
+    return {
+        "dynamic_time_step_s": float(diagnostics["time_step_s"]),
+        "dynamic_error_estimate_n": float(diagnostics["error_estimate_n"]),
+        "dynamic_error_estimate_m": float(diagnostics["error_estimate_m"]),
+    }
 
 
 def refuse_non_finite(design, level: str, motion: WristMotion, loads: Loads, metrics: dict) -> None:

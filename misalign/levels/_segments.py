@@ -102,7 +102,12 @@ def _joined_trajectories(parts, time_s, level) -> PlantTrajectory:
     diagnostics = {}
     for part in parts:
         for key, value in part.diagnostics.items():
-            if isinstance(value, (int, float, np.integer, np.floating)):
+            if isinstance(value, (bool, np.bool_)):
+                # A flag holds for the whole only if it holds for every segment.
+                diagnostics[key] = bool(diagnostics.get(key, True) and value)
+            elif isinstance(value, str):
+                diagnostics.setdefault(key, value)
+            elif isinstance(value, (int, float, np.integer, np.floating)):
                 # Steps add up; everything else (iteration counts, step limits) is the
                 # worst segment's.
                 diagnostics[key] = (
