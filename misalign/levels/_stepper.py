@@ -356,20 +356,20 @@ def describe_step(diagnostics: dict) -> str:
             f"dynamic level: Drake's Simulator, {steps} steps of {step_ms:.3g} ms "
             f"(explicit stability limit {limit_ms:.3g} ms), no error estimate"
         )
-    chosen = (
-        "as requested"
-        if diagnostics.get("step_requested")
-        else (
-            f"after {diagnostics.get('step_halvings', 0)} halving(s) from {1e3 * MAX_STEP_S:g} ms"
-        )
-    )
+    halvings = int(diagnostics.get("step_halvings", 0))
+    if diagnostics.get("step_requested"):
+        chosen = "as requested"
+    elif halvings:
+        chosen = f"{1e3 * MAX_STEP_S:g} ms halved {halvings} time(s) by the error check"
+    else:
+        chosen = "the default, within the error check"
     start_s, end_s = diagnostics.get("error_window_s", (0.0, 0.0))
     verdict = "within" if diagnostics.get("error_within_tolerance") else "NOT within"
     return (
         f"dynamic level: compiled stepper (BDF2), {steps} steps of {step_ms:.3g} ms "
-        f"({chosen}); estimated error at the hand strap's peak "
+        f"({chosen}); estimated error of the hand strap "
         f"{diagnostics.get('error_estimate_n', 0.0):.2g} N, "
-        f"{1e6 * diagnostics.get('error_estimate_m', 0.0):.2g} um (step halved over "
-        f"{start_s:.2f}-{end_s:.2f} s), {verdict} {ERROR_TOLERANCE_N:g} N / "
+        f"{1e6 * diagnostics.get('error_estimate_m', 0.0):.2g} um (the worse of the "
+        f"start and the peak, here {start_s:.2f}-{end_s:.2f} s), {verdict} {ERROR_TOLERANCE_N:g} N / "
         f"{1e6 * ERROR_TOLERANCE_M:g} um"
     )
