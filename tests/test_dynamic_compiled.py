@@ -185,12 +185,15 @@ def test_the_stepper_follows_drakes_simulator_over_the_registry(design, mount, h
 
 @pytest.mark.slow
 def test_the_stepper_follows_drakes_simulator_on_contact_patches(motion):
-    # Both engines step the patches once per sample (the same discrete law); they differ
-    # in the plant's integration only, so the bushing's tolerances hold with patches.
+    # Both engines step the patches once per sample (the same discrete law) and differ
+    # in the plant's integration only; but an element's switch from static to dynamic
+    # friction is a jump, so the slip path converges slowly with the step: against
+    # Drake at 0.1 ms, Drake at 0.5 ms is 2.4 um off, the compiled stepper at 1 ms
+    # 2.3 um, at its default 5.9 um (t = 3.85 s, outside its error windows). 10 um.
     case = make_case("fixed_axis", motion, mode="human-led", strap_model="patch")
     force, displacement, _, _, _ = _against_drake(case, 5e-4)
     assert force < 0.02
-    assert displacement < 5e-6
+    assert displacement < 1e-5
 
 
 def test_a_slower_cycle_approaches_the_quasi_static_balance():

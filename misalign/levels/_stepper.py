@@ -11,8 +11,8 @@ oracle.
 The step: ``time_step_s`` when given, else the sample interval divided into the fewest
 equal steps of at most ``MAX_STEP_S``; the very first step is a ladder of steps from
 1/32 of it up (the device starts at rest while the hand already moves: a transient of a
-few milliseconds). Its error is then estimated, not assumed: two windows of
-``ERROR_WINDOW_S``, the start and the one around the hand strap's peak force, are
+few milliseconds). Its error is then estimated, not assumed: two windows, the first
+``ERROR_START_S`` and ``ERROR_WINDOW_S`` around the hand strap's peak force, are
 stepped again from the nearest checkpoint at the step and at half of it, and the larger
 difference, scaled for a second-order method (4/3 of it), is the estimate in force and
 in displacement. Without
@@ -41,6 +41,10 @@ MAX_STEP_S = 0.01
 ERROR_TOLERANCE_N = 0.02
 ERROR_TOLERANCE_M = 2e-6
 MAX_HALVINGS = 4
+# The windows stepped again: the first second (the device let go at rest while the hand
+# already moves: its transient lasts a few hundred milliseconds, 0.26 s into one trial
+# at its worst) and a quarter of a second round the peak.
+ERROR_START_S = 1.0
 ERROR_WINDOW_S = 0.25
 # Newton on each step: converged below ten micronewtons (moments over the quasi-static
 # level's lever). Against 1e-6 N on the shipped trial: 8e-6 N and 2 nm on the hand
@@ -249,12 +253,13 @@ def estimate_error(rollout: _Rollout, steps, positions, velocities, outputs):
     peak = int(np.argmax(outputs[6][:, 0]))
     period = float(np.median(np.diff(time_s)))
     width = max(10, int(round(ERROR_WINDOW_S / period)))
-    checkpoints = {0: (0, min(n, width + 1))}
+    start_width = max(10, int(round(ERROR_START_S / period)))
+    checkpoints = {0: (0, min(n, start_width + 1))}
     checkpoint = max(0, peak - width // 2) // CHECKPOINT_SAMPLES
     first = checkpoint * CHECKPOINT_SAMPLES
     checkpoints[checkpoint] = (first, min(n, max(peak + width // 2, first + width) + 1))
     friction_cp, anchors_cp, regimes_cp = outputs[5]
-    worst = (0.0, 0.0, (0, min(n, width + 1)))
+    worst = (0.0, 0.0, (0, min(n, start_width + 1)))
     for checkpoint, (first, stop) in sorted(checkpoints.items()):
         runs = []
         for factor in (1, 2):
