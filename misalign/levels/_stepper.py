@@ -15,9 +15,11 @@ few milliseconds). Its error is then estimated, not assumed: two windows, the fi
 ``ERROR_START_S`` and ``ERROR_WINDOW_S`` around the hand strap's peak force, are
 stepped again from the nearest checkpoint at the step and at half of it, and the larger
 difference, scaled for a second-order method (4/3 of it), is the estimate in force and
-in displacement. Without
-a requested step, a run whose estimate exceeds ``ERROR_TOLERANCE_N`` or
-``ERROR_TOLERANCE_M`` is run again at half the step, up to ``MAX_HALVINGS`` times.
+in displacement. Without a requested step, a run whose estimate exceeds
+``ERROR_TOLERANCE_N`` or ``ERROR_TOLERANCE_M`` is run again at half the step, up to
+``MAX_HALVINGS`` times. The estimate is local to its windows: an error elsewhere in the
+run is not seen (a contact patch's slip path, whose friction drop is a jump, converges
+slowly with the step: see tests/test_dynamic_compiled.py).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from misalign.levels._quasistatic import (
     rest_at_start,
 )
 from misalign.plant.tree._dynamics import LADDER, dynamic_rollout
+from misalign.plant.tree._kernels import FLOATING, PRISMATIC, REVOLUTE, WELD
 
 # The largest default step: the shipped trials' 100 Hz sample interval.
 MAX_STEP_S = 0.01
@@ -99,7 +102,7 @@ class _Rollout:
         self.initial_q = np.asarray(initial, dtype=float)
         self.initial_v = v[0].copy()
         for start, kind in zip(v_starts, kinds):
-            self.initial_v[start : start + (6 if kind == 3 else 1)] = 0.0
+            self.initial_v[start : start + (6 if kind == FLOATING else 1)] = 0.0
         if tree.patch_slots:
             self.anchors, self.regimes = patch_state
         else:
@@ -111,7 +114,7 @@ class _Rollout:
         self.bushings = tree.bushings + (np.zeros((1, max(len(tree.bushing_slots), 1), 6)),)
 
     def run(self, first, stop, steps, positions, velocities, friction_state, anchors, regimes,
-            checkpoints=None):  # fmt: skip
+            keep_checkpoints=True):  # fmt: skip
         """Step samples first..stop-1 (positions[first], velocities[first] given);
         returns (generalized, iterations, wrench, samples, pressure map, checkpoints,
         the hand strap's (N, 2) |force| N and |displacement| m)."""
@@ -124,7 +127,7 @@ class _Rollout:
         wrench = np.zeros((n, count, 6))
         samples = np.zeros((n, count, NS))
         pressure_map = np.zeros(tree.patches[0].shape[:2])
-        every = CHECKPOINT_SAMPLES if checkpoints is None else 0
+        every = CHECKPOINT_SAMPLES if keep_checkpoints else 0
         slots = max(1, -(-(stop - first) // CHECKPOINT_SAMPLES))
         friction_out = np.zeros((slots, len(friction_state)), dtype=np.int64)
         anchors_out = np.zeros((slots,) + anchors.shape)
@@ -220,11 +223,11 @@ def _what_moves(case: StudyCase, kinds, v_starts):
     wanted = np.zeros(tree.nv, dtype=np.bool_)
     passive_rows = np.zeros(tree.nv, dtype=np.bool_)
     for start, kind in zip(v_starts, kinds):
-        passive_rows[start : start + (6 if kind == 3 else 1)] = True
+        passive_rows[start : start + (6 if kind == FLOATING else 1)] = True
     wanted |= passive_rows
     wanted[case.motor_velocity_indices()] = True
     parent, joint_type, joint_v = tree.tree[0], tree.tree[1], tree.tree[3]
-    widths = {0: 0, 1: 1, 2: 1, 3: 6}
+    widths = {WELD: 0, REVOLUTE: 1, PRISMATIC: 1, FLOATING: 6}
     nb = len(parent)
     relevant = np.zeros(nb, dtype=np.bool_)
     carried = np.zeros(nb, dtype=np.bool_)
@@ -274,7 +277,7 @@ def estimate_error(rollout: _Rollout, steps, positions, velocities, outputs):
                 friction_cp[checkpoint].copy(),
                 anchors_cp[checkpoint].copy(),
                 regimes_cp[checkpoint].copy(),
-                checkpoints=False,
+                keep_checkpoints=False,
             )
             runs.append(window[6][first:stop])
         (f1, d1), (f2, d2) = runs[0].T, runs[1].T
