@@ -295,6 +295,8 @@ def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
     """The dynamic level on the compiled tree (see the module docstring)."""
     settings = case.settings
     rollout = _Rollout(case)
+    if not len(rollout.layout[0]):
+        return _prescribed_dynamics(rollout)
     requested = settings.time_step_s
     steps = steps_per_sample(case.motion.time_s, requested)
     halvings = 0
@@ -354,6 +356,80 @@ def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
     )
 
 
+def prescribed_accelerations(time_s, positions, rates):
+    """(N, np) second derivatives of the cubic Hermite path at the samples: each
+    segment's at its start, the last sample's at the end of the last one (as Drake's
+    PiecewisePolynomial evaluates at its breaks)."""
+    n = len(time_s)
+    out = np.zeros_like(positions)
+    if n < 2:
+        return out
+    span = np.diff(time_s)[:, None]
+    q0, q1, v0, v1 = positions[:-1], positions[1:], rates[:-1], rates[1:]
+    # d2/dtau2 of the Hermite basis at tau = 0 and tau = 1, over span^2.
+    out[:-1] = (-6.0 * (q0 - q1) / span - 4.0 * v0 - 2.0 * v1) / span
+    out[-1] = ((6.0 * (q0 - q1) / span + 2.0 * v0 + 4.0 * v1) / span)[-1]
+    return out
+
+
+def _prescribed_dynamics(rollout: _Rollout) -> PlantTrajectory:
+    """Nothing passive: every state is the prescribed path's own, exact at any step, and
+    the motors' efforts are the inverse dynamics along it, in one blocked pass."""
+    from misalign.plant.tree._dynamics import inverse_dynamics
+    from misalign.plant.tree._patches import by_bushing_slot, walk_patches
+
+    case, tree = rollout.case, rollout.case.tree
+    p_columns, v_columns, p_positions, p_rates = rollout.prescribed
+    q, v = case.prescribed_states()
+    vdot = np.zeros_like(v)
+    vdot[:, v_columns] = prescribed_accelerations(case.motion.time_s, p_positions, p_rates)
+    bushings = rollout.bushings
+    patch_path = None
+    if tree.patch_slots:
+        patch_path = walk_patches(
+            tree, q, compiled=True, state=(rollout.anchors.copy(), rollout.regimes.copy())
+        )
+        bushings = tree.bushings + (by_bushing_slot(tree, patch_path.wrench),)
+    generalized = np.empty_like(v)
+    inverse_dynamics(
+        q,
+        v,
+        vdot,
+        tree.tree,
+        tree.frames,
+        bushings,
+        tree.inertia,
+        tree.rotational_inertia,
+        tree.gravity,
+        tree.joint_damping,
+        generalized,
+    )
+    efforts = np.zeros((case.motion.samples, len(case.system.motor_joints)))
+    if case.system.drive == "driven":
+        efforts = -generalized[:, case.motor_velocity_indices()]
+    n = case.motion.samples
+    return PlantTrajectory(
+        time_s=case.motion.time_s,
+        positions=q,
+        velocities=v,
+        efforts=efforts,
+        level="dynamic",
+        patch_path=patch_path,
+        diagnostics={
+            "engine": "compiled",
+            "time_step_s": rollout.step_s(1),
+            "steps": 0,
+            "step_requested": case.settings.time_step_s is not None,
+            "step_halvings": 0,
+            "error_estimate_n": 0.0,
+            "error_estimate_m": 0.0,
+            "error_window_s": [float(case.motion.time_s[0]), float(case.motion.time_s[n - 1])],
+            "error_within_tolerance": True,
+            "exact": True,
+        },
+    )
+
+
 def describe_step(diagnostics: dict) -> str:
     """One line on how a dynamic run stepped: its engine, step and estimated error."""
     step_ms = 1e3 * float(diagnostics.get("time_step_s", float("nan")))
@@ -363,6 +439,11 @@ def describe_step(diagnostics: dict) -> str:
         return (
             f"dynamic level: Drake's Simulator, {steps} steps of {step_ms:.3g} ms "
             f"(explicit stability limit {limit_ms:.3g} ms), no error estimate"
+        )
+    if diagnostics.get("exact"):
+        return (
+            "dynamic level: compiled, nothing passive: every state is the prescribed "
+            "path's own (no step, no error), the motors' efforts its inverse dynamics"
         )
     halvings = int(diagnostics.get("step_halvings", 0))
     if diagnostics.get("step_requested"):

@@ -70,7 +70,7 @@ def _step_residual(x, bdf, h, layout, history, q_row, v_row, a_row, quaternion, 
     _block_kinematics(q_row, v_row, 0, 1, True, tree, frames, work, skip_fixed, False)
     _patch_wrenches(bushings, work, patch_state)
     _block_loads(0, 1, True, tree, frames, bushings, inertia, gravity, work)
-    _add_inertial_loads(q_row, v_row, a_row, tree, inertia, rotational, work, acc)
+    _add_inertial_loads(q_row, v_row, a_row, 0, 0, tree, inertia, rotational, work, acc)
     _block_project(v_row, 0, 1, True, tree, joint_damping, work, generalized, 0, wanted)
     kinds, v_starts, friction = layout[0], layout[2], layout[3]
     k = 0
@@ -142,7 +142,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
     quaternion = np.empty(4)
     q_row = np.empty((1, nq))
     v_row = np.empty((1, nv))
-    a_row = np.zeros(nv)
+    a_row = np.zeros((1, nv))
     generalized = np.empty((1, nv))
     q_n = positions[first].copy()
     q_m = positions[first].copy()
@@ -195,7 +195,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                 for c in range(p_columns.shape[0]):
                     qp, vp, ap = _hermite(0.0, span, p_positions[s, c], p_positions[s + 1, c],
                                           p_rates[s, c], p_rates[s + 1, c])  # fmt: skip
-                    a_row[pv_columns[c]] = ap
+                    a_row[0, pv_columns[c]] = ap
             _step_residual(x, _bdf(0, 1.0), 1.0, layout, history, q_row,
                            v_row, a_row, quaternion, tree, frames, bushings, inertia,
                            rotational, gravity, joint_damping, friction_state,
@@ -234,7 +234,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                                       p_rates[s - 1, c], p_rates[s, c])  # fmt: skip
                 q_row[0, p_columns[c]] = qp
                 v_row[0, pv_columns[c]] = vp
-                a_row[pv_columns[c]] = ap
+                a_row[0, pv_columns[c]] = ap
             # Start from the velocities extrapolated through the last three steps
             # (Lagrange, at their times).
             h1, h2 = h_last, h_last2

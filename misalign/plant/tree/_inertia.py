@@ -10,6 +10,7 @@ import numpy as np
 from numba import njit
 
 from misalign.plant.tree._kinematics import (
+    BLOCK,
     FLOATING,
     PRISMATIC,
     REVOLUTE,
@@ -77,11 +78,11 @@ def _quaternion_step(delta, q, out):
 
 
 @fast
-def _add_inertial_loads(q_row, v_row, a_row, tree, inertia, rotational, work, acc):
-    """Each body's spatial acceleration (the workspace's one state: poses and velocities
-    from ``_block_kinematics``) into ``acc`` (alpha, a of Bo, in W), and its d'Alembert
-    load, -m a_c at the centre of mass and -(I alpha + w x I w), added to the
-    workspace's loads about the world origin."""
+def _add_inertial_loads(q, v, vdot, i, s, tree, inertia, rotational, work, acc):
+    """Each body's spatial acceleration at state row i (q, v, vdot) held in workspace slot s
+    (poses and velocities from ``_block_kinematics``) into ``acc`` (bodies, 6: alpha, a
+    of Bo, in W), and its d'Alembert load, -m a_c at the centre of mass and
+    -(I alpha + w x I w), added to the slot's loads about the world origin."""
     # Long: the forward acceleration pass and the inertial loads share each body's
     # joint frame; split, numba would compile one more function at a first run.
     (parent, joint_type, joint_q, joint_v, axis, R_PF, p_PF, R_MB, p_MB, fixed, plain) = tree
@@ -91,12 +92,12 @@ def _add_inertial_loads(q_row, v_row, a_row, tree, inertia, rotational, work, ac
     for b in range(parent.shape[0]):
         kind = joint_type[b]
         P = parent[b]
-        X_WB = _pose(XB, b, 0)
+        X_WB = _pose(XB, b, s)
         p_B = _position(X_WB)
         if P >= 0:
-            X_WP = _pose(XB, P, 0)
+            X_WP = _pose(XB, P, s)
             X_WF = _mul(X_WP, _load(R_PF, p_PF, b))
-            w_P = _vec(VB, P, 0, 0)
+            w_P = _vec(VB, P, s, 0)
             alpha_P = (acc[P, 0], acc[P, 1], acc[P, 2])
             a_P = (acc[P, 3], acc[P, 4], acc[P, 5])
             r = _sub(p_B, _position(X_WP))
@@ -107,27 +108,27 @@ def _add_inertial_loads(q_row, v_row, a_row, tree, inertia, rotational, work, ac
         w_j, alpha_j, v_rel, a_rel = zero, zero, zero, zero
         if kind == REVOLUTE:
             u = _rotate(X_WF, (axis[b, 0], axis[b, 1], axis[b, 2]))
-            w_j = _scale(u, v_row[0, jv])
-            alpha_j = _scale(u, a_row[jv])
-            s = _sub(p_B, _position(X_WF))
-            v_rel = _cross(w_j, s)
-            a_rel = _add(_cross(alpha_j, s), _cross(w_j, v_rel))
+            w_j = _scale(u, v[i, jv])
+            alpha_j = _scale(u, vdot[i, jv])
+            r_FB = _sub(p_B, _position(X_WF))
+            v_rel = _cross(w_j, r_FB)
+            a_rel = _add(_cross(alpha_j, r_FB), _cross(w_j, v_rel))
         elif kind == PRISMATIC:
             u = _rotate(X_WF, (axis[b, 0], axis[b, 1], axis[b, 2]))
-            v_rel = _scale(u, v_row[0, jv])
-            a_rel = _scale(u, a_row[jv])
+            v_rel = _scale(u, v[i, jv])
+            a_rel = _scale(u, vdot[i, jv])
         elif kind == FLOATING:
             jq = joint_q[b]
-            w_j = _rotate(X_WF, (v_row[0, jv], v_row[0, jv + 1], v_row[0, jv + 2]))
-            alpha_j = _rotate(X_WF, (a_row[jv], a_row[jv + 1], a_row[jv + 2]))
-            p_M = _add(_position(X_WF), _rotate(X_WF, (q_row[0, jq + 4], q_row[0, jq + 5],
-                                                        q_row[0, jq + 6])))  # fmt: skip
-            s = _sub(p_B, p_M)
-            wxs = _cross(w_j, s)
-            v_rel = _add(_rotate(X_WF, (v_row[0, jv + 3], v_row[0, jv + 4], v_row[0, jv + 5])),
+            w_j = _rotate(X_WF, (v[i, jv], v[i, jv + 1], v[i, jv + 2]))
+            alpha_j = _rotate(X_WF, (vdot[i, jv], vdot[i, jv + 1], vdot[i, jv + 2]))
+            p_M = _add(_position(X_WF), _rotate(X_WF, (q[i, jq + 4], q[i, jq + 5],
+                                                        q[i, jq + 6])))  # fmt: skip
+            r_MB = _sub(p_B, p_M)
+            wxs = _cross(w_j, r_MB)
+            v_rel = _add(_rotate(X_WF, (v[i, jv + 3], v[i, jv + 4], v[i, jv + 5])),
                          wxs)  # fmt: skip
-            a_rel = _add(_add(_rotate(X_WF, (a_row[jv + 3], a_row[jv + 4], a_row[jv + 5])),
-                              _cross(alpha_j, s)), _cross(w_j, wxs))  # fmt: skip
+            a_rel = _add(_add(_rotate(X_WF, (vdot[i, jv + 3], vdot[i, jv + 4], vdot[i, jv + 5])),
+                              _cross(alpha_j, r_MB)), _cross(w_j, wxs))  # fmt: skip
         alpha = _add(_add(alpha_P, alpha_j), _cross(w_P, w_j))
         a = _add(_add(_add(a_P, _cross(alpha_P, r)), _cross(w_P, _cross(w_P, r))),
                  _add(_scale(_cross(w_P, v_rel), 2.0), a_rel))  # fmt: skip
@@ -136,7 +137,7 @@ def _add_inertial_loads(q_row, v_row, a_row, tree, inertia, rotational, work, ac
         m = mass[b]
         if m == 0.0:
             continue
-        w = _vec(VB, b, 0, 0)
+        w = _vec(VB, b, s, 0)
         c = _rotate(X_WB, (com[b, 0], com[b, 1], com[b, 2]))
         a_c = _add(_add(a, _cross(alpha, c)), _cross(w, _cross(w, c)))
         # I_W x = R I_B R^T x, one product at a time.
@@ -146,8 +147,8 @@ def _add_inertial_loads(q_row, v_row, a_row, tree, inertia, rotational, work, ac
         f = _scale(a_c, m)
         m_O = _add(_cross(_add(p_B, c), f), moment)
         for j in range(3):
-            FB[b, 0, j] -= f[j]
-            MB[b, 0, j] -= m_O[j]
+            FB[b, s, j] -= f[j]
+            MB[b, s, j] -= m_O[j]
 
 
 @fast
@@ -201,19 +202,19 @@ def _passive_state(x, bdf, h, layout, history, q_row, v_row, a_row, quaternion,
                 )
             for i in range(6):
                 v_row[0, vs + i] = x[k + i]
-                a_row[vs + i] = (ca0 * x[k + i] + ca1 * v_n[vs + i] + ca2 * v_m[vs + i]) / h
+                a_row[0, vs + i] = (ca0 * x[k + i] + ca1 * v_n[vs + i] + ca2 * v_m[vs + i]) / h
             k += 6
         elif friction_state[p] == 2:
             # Sticking: the joint stays where it is (BDF2's history would creep it on by
             # a third of its last step, then a ninth...).
             q_row[0, qs] = q_n[qs]
             v_row[0, vs] = 0.0
-            a_row[vs] = (ca1 * v_n[vs] + ca2 * v_m[vs]) / h
+            a_row[0, vs] = (ca1 * v_n[vs] + ca2 * v_m[vs]) / h
             k += 1
         else:
             q_row[0, qs] = cq0 * q_n[qs] + cq1 * q_m[qs] + cv * h * x[k]
             v_row[0, vs] = x[k]
-            a_row[vs] = (ca0 * x[k] + ca1 * v_n[vs] + ca2 * v_m[vs]) / h
+            a_row[0, vs] = (ca0 * x[k] + ca1 * v_n[vs] + ca2 * v_m[vs]) / h
             k += 1
 
 
@@ -222,25 +223,18 @@ def inverse_dynamics(q, v, a, tree, frames, bushings, inertia, rotational, gravi
                      joint_damping, out):  # fmt: skip
     """out[i] = the generalized applied forces (gravity, bushings, joint damping) less
     the inertial ones, M(q) a + C(q, v) v, at each state: minus Drake's
-    CalcInverseDynamics with the force elements' contribution as its applied forces.
-    The stepper's rows, for every velocity; what the tests hold against Drake."""
+    CalcInverseDynamics with the force elements' contribution as its applied forces,
+    for every velocity, BLOCK states at a time (a contact patch's wrench at state i in
+    ``bushings[4][i]``): what the tests hold against Drake, and the dynamic level when
+    nothing is passive (every state prescribed, nothing to step)."""
     nv = v.shape[1]
-    work = _workspace(tree[0].shape[0], frames[0].shape[0], np.int64(1), bushings[0].shape[0])
+    work = _workspace(tree[0].shape[0], frames[0].shape[0], np.int64(BLOCK), bushings[0].shape[0])
     acc = np.zeros((tree[0].shape[0], 6))
-    generalized = np.empty((1, nv))
     wanted = np.ones(nv, dtype=np.bool_)
-    q_row = np.empty((1, q.shape[1]))
-    v_row = np.empty((1, nv))
-    a_row = np.empty(nv)
-    for i in range(q.shape[0]):
-        for j in range(q.shape[1]):
-            q_row[0, j] = q[i, j]
-        for j in range(nv):
-            v_row[0, j] = v[i, j]
-            a_row[j] = a[i, j]
-        _block_kinematics(q_row, v_row, 0, 1, True, tree, frames, work, i > 0, False)
-        _block_loads(0, 1, True, tree, frames, bushings, inertia, gravity, work)
-        _add_inertial_loads(q_row, v_row, a_row, tree, inertia, rotational, work, acc)
-        _block_project(v_row, 0, 1, True, tree, joint_damping, work, generalized, 0, wanted)
-        for j in range(nv):
-            out[i, j] = generalized[0, j]
+    for start in range(0, q.shape[0], BLOCK):
+        count = min(BLOCK, q.shape[0] - start)
+        _block_kinematics(q, v, start, count, True, tree, frames, work, start > 0, False)
+        _block_loads(start, count, True, tree, frames, bushings, inertia, gravity, work)
+        for s in range(count):
+            _add_inertial_loads(q, v, a, start + s, s, tree, inertia, rotational, work, acc)
+        _block_project(v, start, count, True, tree, joint_damping, work, out, start, wanted)
