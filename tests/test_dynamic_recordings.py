@@ -85,3 +85,32 @@ def test_one_state_per_sample_whatever_the_floating_point_of_the_last_time():
     trajectory = simulate(make_case("fixed_axis", motion, mode="human-led"))
     assert trajectory.positions.shape[0] == 115
     assert np.all(np.isfinite(trajectory.positions))
+
+
+@pytest.mark.slow
+def test_the_compiled_stepper_matches_drakes_simulator_on_it(messy_recording, tmp_path):
+    # Human-led on the messy recording (two segments, each let go at rest; far outside
+    # the protocol): the compiled stepper at its own step against Drake's Simulator at
+    # 0.2 ms, bushing straps (Drake at its default step is 0.13 N off its own 0.2 ms
+    # peak here; the compiled stepper 0.013 N). The bar is the 0.05 N; the
+    # displacement to 5 um.
+    both = {}
+    for engine, step in (("compiled", ()), ("drake", ("--dt", "0.0002"))):
+        both[engine] = _study(
+            messy_recording,
+            tmp_path / engine,
+            "--level",
+            "dynamic",
+            "--mode",
+            "human-led",
+            "--strap-model",
+            "bushing",
+            "--engine",
+            engine,
+            *step,
+        )["metrics"]
+    compiled, drake = both["compiled"], both["drake"]
+    for key in ("hand_force_p50_n", "hand_force_p95_n", "hand_force_peak_n"):
+        assert compiled[key] == pytest.approx(drake[key], abs=0.05), key
+    assert compiled["hand_disp_peak_mm"] == pytest.approx(drake["hand_disp_peak_mm"], abs=5e-3)
+    assert compiled["dynamic_error_estimate_n"] <= 0.02
