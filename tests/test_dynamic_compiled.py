@@ -347,3 +347,18 @@ def test_energy_never_grows_without_a_drive(amplitude, damping):
     stretch = outputs[6][:, 1]
     assert np.all(np.isfinite(stretch))
     assert stretch[len(stretch) // 2 :].max() <= stretch[: len(stretch) // 2].max() + 1e-9
+
+
+def test_a_requested_step_outside_the_tolerance_is_said():
+    # The shipped-length trial on contact patches at a requested 10 ms: the estimate
+    # (0.045 N, 11 um) is above the tolerance, and the run says so rather than halving.
+    trial = short_motion(duration_s=40.0, cycles=10)
+    case = make_case("fixed_axis", trial, mode="human-led", strap_model="patch", time_step_s=0.01)
+    notes = []
+    trajectory = step_dynamics(case, report=notes.append)
+    d = trajectory.diagnostics
+    assert not d["error_within_tolerance"]
+    assert d["error_estimate_n"] > ERROR_TOLERANCE_N or d["error_estimate_m"] > ERROR_TOLERANCE_M
+    assert d["time_step_s"] == pytest.approx(0.01)
+    assert len(notes) == 1 and "the requested step" in notes[0]
+    assert "NOT within" in describe_step(d)

@@ -60,6 +60,8 @@ VELOCITY_STEP = 1e-6
 # Friction and patch states are kept every this many samples for the error's window.
 CHECKPOINT_SAMPLES = 50
 BDF_ORDER = 2
+# A run of more steps than this says so before it starts (when given somewhere to report).
+PROGRESS_STEPS = 200_000
 
 
 def steps_per_sample(time_s, time_step_s: float | None) -> int:
@@ -282,6 +284,12 @@ def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
     steps = steps_per_sample(case.motion.time_s, requested)
     halvings = 0
     while True:
+        total = steps * (case.motion.samples - 1)
+        if report is not None and total > PROGRESS_STEPS:
+            report(
+                f"dynamic level, {case.design.name}: {total} steps of "
+                f"{1e3 * rollout.step_s(steps):.3g} ms for {case.motion.samples} samples"
+            )
         positions, velocities, outputs, patch_end = rollout.full(steps)
         error_n, error_m, window = estimate_error(rollout, steps, positions, velocities, outputs)
         within = error_n <= ERROR_TOLERANCE_N and error_m <= ERROR_TOLERANCE_M
@@ -294,6 +302,13 @@ def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
             )
         steps *= 2
         halvings += 1
+    if not within and report is not None:
+        report(
+            f"dynamic level, {case.design.name}: estimated error {error_n:.3g} N / "
+            f"{1e6 * error_m:.3g} um at a step of {1e3 * rollout.step_s(steps):.3g} ms, above "
+            f"{ERROR_TOLERANCE_N:g} N / {1e6 * ERROR_TOLERANCE_M:g} um"
+            + (" (the requested step)" if requested is not None else f" after {halvings} halvings")
+        )
     generalized, iterations, wrench, samples, pressure_map = outputs[:5]
     efforts = np.zeros((case.motion.samples, len(case.system.motor_joints)))
     if case.system.drive == "driven":
