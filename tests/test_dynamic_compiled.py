@@ -362,3 +362,49 @@ def test_a_requested_step_outside_the_tolerance_is_said():
     assert d["time_step_s"] == pytest.approx(0.01)
     assert len(notes) == 1 and "the requested step" in notes[0]
     assert "NOT within" in describe_step(d)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    ratio=st.floats(0.25, 2.4),
+    h=st.floats(1e-4, 0.05),
+    c=st.tuples(st.floats(-10, 10), st.floats(-10, 10), st.floats(-10, 10)),
+)
+def test_variable_step_bdf2_is_exact_on_quadratics(ratio, h, c):
+    # BDF2 at a step ratio w (this step over the last) integrates a quadratic exactly:
+    # its position and acceleration formulas recover y(t_{n+1}) and y'' from y_n,
+    # y_{n-1} and the velocities (the step ratios the start's ladder uses included).
+    from misalign.plant.tree._inertia import _bdf
+
+    def y(t):
+        return c[0] + c[1] * t + c[2] * t * t
+
+    def dy(t):
+        return c[1] + 2 * c[2] * t
+
+    t1, t0 = 0.0, -h / ratio  # t_n, t_{n-1}; t_{n+1} = h
+    cq0, cq1, cv, ca0, ca1, ca2 = _bdf(2, ratio)
+    assert cq0 * y(t1) + cq1 * y(t0) + cv * h * dy(h) == pytest.approx(y(h), abs=1e-9)
+    assert (ca0 * dy(h) + ca1 * dy(t1) + ca2 * dy(t0)) / h == pytest.approx(2 * c[2], abs=1e-6)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    tau=st.floats(0.0, 1.0),
+    span=st.floats(1e-3, 0.5),
+    values=st.tuples(*[st.floats(-3, 3)] * 4),
+)
+def test_the_prescribed_path_is_drakes_cubic_hermite(tau, span, values):
+    # The stepper's in-kernel Hermite segment against Drake's PiecewisePolynomial, the
+    # Drake engine's path: value, rate and second derivative.
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from misalign.plant.tree._inertia import _hermite
+
+    q0, q1, v0, v1 = values
+    path = PiecewisePolynomial.CubicHermite([0.0, span], np.array([[q0, q1]]), np.array([[v0, v1]]))
+    t = min(tau * span, span * (1 - 1e-12))
+    q, qd, qdd = _hermite(t / span, span, q0, q1, v0, v1)
+    assert q == pytest.approx(path.value(t)[0, 0], abs=1e-9)
+    assert qd == pytest.approx(path.EvalDerivative(t, 1)[0, 0], abs=1e-7)
+    assert qdd == pytest.approx(path.EvalDerivative(t, 2)[0, 0], rel=1e-6, abs=1e-4)

@@ -37,7 +37,8 @@ from misalign.plant.tree._math import (
 SMALL_ANGLE = 1e-12
 
 
-@fast
+# Compiled with a Python entry too (the tests call it), inlined where the stepper calls it.
+@njit(cache=True, inline="always")
 def _hermite(tau, span, q0, q1, v0, v1):
     """(position, rate, second derivative) of the cubic Hermite segment at tau in [0, 1]
     of a span of ``span`` seconds: Drake's PiecewisePolynomial.CubicHermite."""
@@ -163,7 +164,7 @@ def _inertia_times(X_WB, rotational, b, x):
     return _rotate(X_WB, z)
 
 
-@fast
+@njit(cache=True, inline="always")
 def _bdf(order, ratio):
     """(position: of q_n, of q_{n-1}, of h v_{n+1}; acceleration h a_{n+1}: of v_{n+1},
     v_n, v_{n-1}) of variable-step BDF ``order`` (2, 1, or 0: the state at t_n held,
