@@ -3,26 +3,28 @@
 The prescribed coordinates (the human's joints, the driven motors) follow their cubic
 Hermite path exactly. The passive ones (a floating base, idle motors, a design's slides)
 obey M a = tau(q, v) - C(q, v) v with gravity, every strap (bushing or contact patch),
-joint damping and Coulomb friction. Each step is implicit in all of them: BDF2 (BDF1 on
-a first step) on the passive velocities v_{n+1},
+joint damping and Coulomb friction. Each step is implicit in all of them: variable-step
+BDF2 (BDF1 on a first step) on the passive velocities v_{n+1}; at a constant step
 
     q_{n+1} = 4/3 q_n - 1/3 q_{n-1} + 2/3 h v_{n+1},   a_{n+1} = (3 v_{n+1} - 4 v_n + v_{n-1}) / 2h
 
 (a floating joint's rotation by its increments in F, delta_{n+1} = delta_n / 3 + 2/3 h
-w_{n+1}), and Newton's method solves the passive rows of the equations of motion at
-t_{n+1}. Those rows come from d'Alembert: each body's inertial load, -m a_c and
--(I_c alpha + w x I_c w), joins gravity and the straps before the same subtree sums and
-projections that give the statics (``misalign.plant.tree._kinematics``), so nothing of
+w_{n+1}; the coefficients at any step ratio in ``misalign.plant.tree._inertia._bdf``),
+and Newton's method (a chord Jacobian by finite differences, Broyden-updated, kept
+across steps) solves the passive rows of the equations of motion at t_{n+1}. Those rows
+come from d'Alembert (``misalign.plant.tree._inertia``): each body's inertial load joins
+gravity and the straps before the statics' subtree sums and projections, so nothing of
 the mass matrix is written twice. Being implicit in the straps' stiffness and damping,
 the step is limited by the motion and the accuracy wanted, not by the light stages on
-stiff straps that an explicit step must resolve.
+stiff straps that an explicit step must resolve. The first step of a run is a ladder of
+steps from h / 2^LADDER up, each at most twice the last (BDF2's zero-stability).
 
-Coulomb friction on 1-dof joints sticks (v = 0, the joint's load within the friction)
-or slides against the load; a contact patch's elements stick or slip by their own law
-(``misalign.plant.straps._patch``) as in the quasi-static balance: their state steps
-once per sample, so a patch's law is the same at every level and its discretisation
-never depends on the integrator's step (within a sample interval the elements slip from
-the last sample's anchors).
+Coulomb friction on 1-dof joints sticks (the joint held where it is, its load within
+the friction) or slides against the load; a contact patch's elements stick or slip by
+their own law (``misalign.plant.straps._patch``) as in the quasi-static balance: their
+state steps once per sample, so a patch's law is the same at every level and its
+discretisation never depends on the integrator's step (within a sample interval the
+elements slip from the last sample's anchors).
 """
 
 from __future__ import annotations
@@ -46,9 +48,7 @@ from misalign.plant.tree._kinematics import (
     _block_project,
     _workspace,
 )
-from misalign.plant.tree._math import (
-    fast,
-)
+from misalign.plant.tree._math import fast
 from misalign.plant.tree._statics import _patch_wrenches
 
 # A sticking joint's residual per unit of its velocity (N per m/s or rad/s): v = 0.
