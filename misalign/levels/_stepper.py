@@ -16,8 +16,9 @@ few milliseconds). Its error is then estimated, not assumed: two windows, the fi
 stepped again from the nearest checkpoint at the step and at half of it, and the larger
 difference, scaled for a second-order method (4/3 of it), is the estimate in force and
 in displacement. Without a requested step, a run whose estimate exceeds
-``ERROR_TOLERANCE_N`` or ``ERROR_TOLERANCE_M`` is run again at half the step, up to
-``MAX_HALVINGS`` times. The estimate is local to its windows: an error elsewhere in the
+``ERROR_TOLERANCE_N`` or ``ERROR_TOLERANCE_M`` is run again at a step divided by the
+power of two its excess asks for at second order (``_refinement``), down to
+1/2^``MAX_HALVINGS`` of it. The estimate is local to its windows: an error elsewhere in the
 run is not seen (a contact patch's slip path, whose friction drop is a jump, converges
 slowly with the step: see tests/test_dynamic_compiled.py).
 """
@@ -225,6 +226,15 @@ def _what_moves(case: StudyCase, kinds, v_starts):
     return wanted, inertia, inner
 
 
+def _refinement(error_n: float, error_m: float, halvings_left: int) -> int:
+    """The power of two to divide the step by: a second-order error shrinks with the
+    step squared, so the estimate's excess over the tolerance says how far to go (at
+    least once, at most the halvings left)."""
+    excess = max(error_n / ERROR_TOLERANCE_N, error_m / ERROR_TOLERANCE_M, 1.0)
+    halvings = math.ceil(math.log2(math.sqrt(excess)) + 1e-9)
+    return 2 ** min(max(halvings, 1), halvings_left)
+
+
 def estimate_error(rollout: _Rollout, steps, positions, velocities, outputs):
     """(force error N, displacement error m, (first, stop) samples): the hand strap's
     largest difference between this step and half of it, both from the same checkpoint,
@@ -298,10 +308,12 @@ def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
         if report is not None:
             report(
                 f"dynamic level, {case.design.name}: step {1e3 * rollout.step_s(steps):.3g} "
-                f"ms estimated {error_n:.3g} N / {1e6 * error_m:.3g} um off; halving it"
+                f"ms estimated {error_n:.3g} N / {1e6 * error_m:.3g} um off; dividing it by "
+                f"{_refinement(error_n, error_m, MAX_HALVINGS - halvings)}"
             )
-        steps *= 2
-        halvings += 1
+        factor = _refinement(error_n, error_m, MAX_HALVINGS - halvings)
+        steps *= factor
+        halvings += int(round(math.log2(factor)))
     if not within and report is not None:
         report(
             f"dynamic level, {case.design.name}: estimated error {error_n:.3g} N / "
