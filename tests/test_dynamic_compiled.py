@@ -408,3 +408,20 @@ def test_the_prescribed_path_is_drakes_cubic_hermite(tau, span, values):
     assert q == pytest.approx(path.value(t)[0, 0], abs=1e-9)
     assert qd == pytest.approx(path.EvalDerivative(t, 1)[0, 0], abs=1e-7)
     assert qdd == pytest.approx(path.EvalDerivative(t, 2)[0, 0], rel=1e-6, abs=1e-4)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["human-led", "robot-led"])
+def test_a_users_cad_design_steps_as_drake_simulates_it(mode):
+    # The example URDF exo (examples/wrist_exo, a design file): the stepper reads every
+    # plant alike, so the registry's bars hold for a design it has never seen.
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "wrist_exo" / "wrist_exo.toml"
+    motion = short_motion(duration_s=2.0, cycles=1)
+    case = make_case(str(example), motion, mode=mode, strap_model="bushing")
+    force, displacement, passive, effort, _ = _against_drake(case, 5e-4)
+    assert force < 0.05
+    assert displacement < 5e-6
+    assert passive < 0.03
+    assert effort < 0.05
