@@ -42,17 +42,14 @@ from misalign.plant.tree._inertia import (  # noqa: F401 (inverse_dynamics re-ex
 )
 from misalign.plant.tree._kinematics import (
     FLOATING,
-    REVOLUTE,
     _block_kinematics,
     _block_loads,
     _block_project,
     _workspace,
 )
 from misalign.plant.tree._math import fast
-from misalign.plant.tree._statics import _patch_wrenches
+from misalign.plant.tree._statics import _passive_rows, _patch_wrenches
 
-# A sticking joint's residual per unit of its velocity (N per m/s or rad/s): v = 0.
-STICK_WEIGHT = 1e4
 # The start's ladder: the first step is split into steps from h / 2^LADDER up.
 LADDER = 5
 
@@ -61,7 +58,7 @@ LADDER = 5
 def _step_residual(x, bdf, h, layout, history, q_row, v_row, a_row, quaternion, tree, frames,
                    bushings, inertia, rotational, gravity, joint_damping, friction_state,
                    moment_scale_m, work, acc, generalized, residual, wanted, skip_fixed,
-                   patch_state):  # fmt: skip
+                   patch_state, zero_velocity):  # fmt: skip
     """The passive rows of the equations of motion at t_{n+1} for the unknown velocities
     x: generalized applied minus inertial forces (moments over moment_scale_m), less a
     sliding joint's friction; a sticking joint's row holds its velocity at zero."""
@@ -72,23 +69,9 @@ def _step_residual(x, bdf, h, layout, history, q_row, v_row, a_row, quaternion, 
     _block_loads(0, 1, True, tree, frames, bushings, inertia, gravity, work)
     _add_inertial_loads(q_row, v_row, a_row, 0, 0, tree, inertia, rotational, work, acc)
     _block_project(v_row, 0, 1, True, tree, joint_damping, work, generalized, 0, wanted)
-    kinds, v_starts, friction = layout[0], layout[2], layout[3]
-    k = 0
-    for p in range(kinds.shape[0]):
-        start = v_starts[p]
-        if kinds[p] == FLOATING:
-            for i in range(3):
-                residual[k + i] = generalized[0, start + i] / moment_scale_m
-                residual[k + 3 + i] = generalized[0, start + 3 + i]
-            k += 6
-            continue
-        scale = 1.0 / moment_scale_m if kinds[p] == REVOLUTE else 1.0
-        state = friction_state[p]
-        if state == 2:
-            residual[k] = x[k] * STICK_WEIGHT
-        else:
-            residual[k] = (generalized[0, start] - state * friction[p]) * scale
-        k += 1
+    # A sticking joint's velocity is held at zero.
+    _passive_rows(x, zero_velocity, generalized, layout[0], layout[2], layout[3],
+                  friction_state, moment_scale_m, residual)  # fmt: skip
 
 
 @njit(cache=True)
@@ -152,6 +135,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
     delta_n = np.zeros((max(passive, 1), 3))
     history = (q_n, q_m, v_n, v_m, delta_n)
     x = np.zeros(nx)
+    zero_velocity = np.zeros(nx)
     x_last = np.zeros(nx)
     x_start = np.zeros(nx)
     r = np.empty(nx)
@@ -200,7 +184,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                            v_row, a_row, quaternion, tree, frames, bushings, inertia,
                            rotational, gravity, joint_damping, friction_state,
                            moment_scale_m, work, acc, generalized, r, wanted, fixed_ready,
-                           patch_state)  # fmt: skip
+                           patch_state, zero_velocity)  # fmt: skip
             fixed_ready = np.bool_(True)
             _commit_patches(s, count, patches, patch_slots, bushings, anchors, anchors_out,
                             regimes, status, pressure, shear, wrench_out, samples_out,
@@ -275,7 +259,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                                    quaternion, step_tree, frames, bushings, inertia,
                                    rotational, gravity, joint_damping, friction_state,
                                    moment_scale_m, work, acc, generalized, r, wanted, skip,
-                                   patch_state)  # fmt: skip
+                                   patch_state, zero_velocity)  # fmt: skip
                     fixed_ready = np.bool_(True)
                     iterations[s] += 1
                     norm = 0.0
@@ -307,7 +291,7 @@ def dynamic_rollout(time_s, steps_per_sample, order_max, first, stop, positions,
                                            inertia, rotational, gravity, joint_damping,
                                            friction_state, moment_scale_m, work, acc,
                                            generalized, r_probe, wanted, np.bool_(True),
-                                           patch_state)  # fmt: skip
+                                           patch_state, zero_velocity)  # fmt: skip
                             x[j] -= fd_step
                             for i in range(nx):
                                 jacobian[i, j] = (r_probe[i] - r[i]) / fd_step

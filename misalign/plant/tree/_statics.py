@@ -146,20 +146,35 @@ def _balance_residual(
         0,
         wanted,
     )
+    _passive_rows(x, x_hold, generalized, passive_kind, passive_v, friction, friction_state,
+                  moment_scale_m, residual)  # fmt: skip
+
+
+# A sticking joint's residual per unit of its unknown off where it is held (N per m or
+# rad, or per m/s or rad/s): weighs like a force.
+STICK_WEIGHT = 1e4
+
+
+@fast
+def _passive_rows(x, x_hold, generalized, kinds, v_starts, friction, friction_state,
+                  moment_scale_m, residual):  # fmt: skip
+    """The residual over the passive unknowns from the generalized forces: moments over
+    moment_scale_m so that they weigh like forces; a sticking joint (state 2) held at
+    x_hold, a sliding one (state +-1) balancing its friction. The quasi-static balance
+    and the dynamic stepper share it."""
     k = 0
-    for p in range(passive_kind.shape[0]):
-        start = passive_v[p]
-        if passive_kind[p] == FLOATING:
+    for p in range(kinds.shape[0]):
+        start = v_starts[p]
+        if kinds[p] == FLOATING:
             for i in range(3):
                 residual[k + i] = generalized[0, start + i] / moment_scale_m
                 residual[k + 3 + i] = generalized[0, start + 3 + i]
             k += 6
             continue
-        scale = 1.0 / moment_scale_m if passive_kind[p] == REVOLUTE else 1.0
+        scale = 1.0 / moment_scale_m if kinds[p] == REVOLUTE else 1.0
         state = friction_state[p]
         if state == 2:
-            # Sticking: the joint stays where it was; scaled so it weighs like a force.
-            residual[k] = (x[k] - x_hold[k]) * 1e4
+            residual[k] = (x[k] - x_hold[k]) * STICK_WEIGHT
         else:
             residual[k] = (generalized[0, start] - state * friction[p]) * scale
         k += 1
