@@ -113,7 +113,7 @@ def dynamic_section(motion, d2_model, centre_mm, strap_models=("bushing", "patch
     """The 40 s trial at the dynamic level: the compiled stepper (its default step and
     error control) against Drake's Simulator on the same case (its default step), and
     its error against Drake at a fine step (the reference)."""
-    from misalign.levels._dynamic import stability_limit
+    from misalign.levels._dynamic import reference_simulation
     from misalign.levels._stepper import step_dynamics
 
     duration = float(motion.time_s[-1] - motion.time_s[0])
@@ -130,14 +130,7 @@ def dynamic_section(motion, d2_model, centre_mm, strap_models=("bushing", "patch
                 case, settings=dataclasses.replace(case.settings, engine="drake")
             )
             drake_s = best_of(lambda drake_case=drake_case: simulate(drake_case), 1)
-            limit = stability_limit(drake_case, drake_case.prescribed_states()[0][0])
-            fine = dataclasses.replace(
-                drake_case,
-                settings=dataclasses.replace(
-                    drake_case.settings, time_step_s=min(REFERENCE_STEP_S, 0.5 * limit)
-                ),
-            )
-            reference = simulate(fine)
+            fine, reference = reference_simulation(case, REFERENCE_STEP_S)
             (f1, d1), (f2, d2) = _hand(case, compiled), _hand(fine, reference)
             name = f"dynamic {design} {mode}, {strap_model}"
             report(name, duration / compiled_s, "x real time", target=target,

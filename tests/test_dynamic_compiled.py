@@ -120,20 +120,9 @@ def _against_drake(case, reference_step_s):
     """(force difference N, displacement difference m, passive-path difference, effort
     difference) between the compiled stepper and Drake's Simulator at a fine step."""
     compiled = step_dynamics(case)
-    drake_case = dataclasses.replace(
-        case,
-        settings=dataclasses.replace(case.settings, engine="drake", time_step_s=None),
-    )
-    from misalign.levels._dynamic import simulate, stability_limit
+    from misalign.levels._dynamic import reference_simulation
 
-    limit = stability_limit(drake_case, drake_case.prescribed_states()[0][0])
-    fine = dataclasses.replace(
-        drake_case,
-        settings=dataclasses.replace(
-            drake_case.settings, time_step_s=min(reference_step_s, 0.5 * limit)
-        ),
-    )
-    reference = simulate(fine)
+    _, reference = reference_simulation(case, reference_step_s)
     f1, d1 = _strap(read_loads(case, compiled))
     f2, d2 = _strap(read_loads(case, reference))
     passive = [j.position_start() for j in case.system.passive_joints]

@@ -55,8 +55,7 @@ def case_count(study, subjects) -> int:
 def estimate(study, count: int, samples: int, duration_s: float, workers: int) -> dict:
     """{"cases", "seconds", "bytes"}: the time on ``workers`` and the rows' memory."""
     if study.level == "dynamic":
-        engine = getattr(study.settings, "engine", "drake")
-        per_case = CASE_FIXED_S + duration_s / DYNAMIC_REAL_TIME_FACTOR.get(engine, 20.0)
+        per_case = CASE_FIXED_S + duration_s / DYNAMIC_REAL_TIME_FACTOR[study.settings.engine]
     else:
         mounts = study.mount_axis
         factor = sum(MOUNT_COST.get(mount, 1.0) for mount in mounts) / len(mounts)

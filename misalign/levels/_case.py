@@ -128,6 +128,14 @@ class StudyCase:
     def motor_velocity_indices(self):
         return np.array([j.velocity_start() for j in self.system.motor_joints], dtype=np.int64)
 
+    def motor_efforts(self, generalized):
+        """(N, motors) what driven motors supply: minus the generalized force the rest of
+        the plant leaves on their rows; zero when the motors are off (passive)."""
+        efforts = -generalized[:, self.motor_velocity_indices()]
+        if self.system.drive != "driven":
+            efforts = np.zeros_like(efforts)
+        return efforts
+
 
 def _filled(n, default_row, columns):
     """(n, len(default_row)) rows of ``default_row`` with columns (index, (n,) values,

@@ -345,6 +345,23 @@ def simulate(case: StudyCase, *, check_stability=True, report=None) -> PlantTraj
     return trajectory
 
 
+def reference_simulation(case: StudyCase, step_s: float):
+    """(case, trajectory) of Drake's Simulator on the case at ``step_s`` or half its
+    explicit stability limit, whichever is smaller: the reference the compiled stepper
+    is held to (tests, bench/bench_engine.py)."""
+    import dataclasses
+
+    drake_case = dataclasses.replace(
+        case, settings=dataclasses.replace(case.settings, engine="drake", time_step_s=None)
+    )
+    limit = stability_limit(drake_case, drake_case.prescribed_states()[0][0])
+    fine = dataclasses.replace(
+        drake_case,
+        settings=dataclasses.replace(drake_case.settings, time_step_s=min(step_s, 0.5 * limit)),
+    )
+    return fine, simulate(fine)
+
+
 def _states_at_samples(simulator, plant, context, time_s, time_step_s):
     """The plant's state at every sample time, advancing to each in turn: what a
     periodic logger would publish there, but one state per sample by construction (a

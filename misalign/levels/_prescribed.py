@@ -54,7 +54,7 @@ def prescribed_dynamics(rollout) -> PlantTrajectory:
 
     case, tree = rollout.case, rollout.case.tree
     p_columns, v_columns, p_positions, p_rates = rollout.prescribed
-    q, v = case.prescribed_states()
+    q, v = rollout.prescribed_states
     vdot = np.zeros_like(v)
     vdot[:, v_columns] = prescribed_accelerations(case.motion.time_s, p_positions, p_rates)
     bushings = rollout.bushings
@@ -78,9 +78,7 @@ def prescribed_dynamics(rollout) -> PlantTrajectory:
         tree.joint_damping,
         generalized,
     )
-    efforts = np.zeros((case.motion.samples, len(case.system.motor_joints)))
-    if case.system.drive == "driven":
-        efforts = -generalized[:, case.motor_velocity_indices()]
+    efforts = case.motor_efforts(generalized)
     n = case.motion.samples
     return PlantTrajectory(
         time_s=case.motion.time_s,

@@ -114,9 +114,7 @@ def solve_quasi_static(case: StudyCase, *, start=None) -> PlantTrajectory:
             "nothing to hold it has no balance)"
         )
     v = np.zeros((n, tree.nv))
-    efforts = -generalized[:, case.motor_velocity_indices()]
-    if case.system.drive == "passive":
-        efforts = np.zeros_like(efforts)
+    efforts = case.motor_efforts(generalized)
     diagnostics = {
         "newton_iterations_max": int(iterations.max()),
         "newton_iterations_mean": float(iterations.mean()),

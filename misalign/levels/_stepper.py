@@ -80,6 +80,8 @@ class _Rollout:
         self.case = case
         tree = case.tree
         self.prescribed, q, v = prescribed_columns(case)
+        # The prescribed states, kept: a plant with nothing passive is exactly them.
+        self.prescribed_states = (q, v)
         kinds, q_starts, v_starts, friction, _ = passive_layout(case)
         self.layout = (kinds, q_starts, v_starts, friction)
         initial, patch_state = rest_at_start(case)
@@ -253,7 +255,9 @@ def estimate_error(rollout: _Rollout, steps, positions, velocities, outputs):
     checkpoints = {0: (0, min(n, start_width + 1))}
     checkpoint = max(0, peak - width // 2) // CHECKPOINT_SAMPLES
     first = checkpoint * CHECKPOINT_SAMPLES
-    checkpoints[checkpoint] = (first, min(n, max(peak + width // 2, first + width) + 1))
+    stop = min(n, max(peak + width // 2, first + width) + 1)
+    # A peak in the first second shares the start's checkpoint: one window covers both.
+    checkpoints[checkpoint] = (first, max(stop, checkpoints.get(checkpoint, (0, 0))[1]))
     friction_cp, anchors_cp, regimes_cp = outputs[5]
     worst = (0.0, 0.0, (0, min(n, start_width + 1)))
     for checkpoint, (first, stop) in sorted(checkpoints.items()):
@@ -322,10 +326,7 @@ def step_dynamics(case: StudyCase, *, report=None) -> PlantTrajectory:
             + (" (the requested step)" if requested is not None else f" after {halvings} halvings")
         )
     generalized, iterations, wrench, samples, pressure_map = outputs[:5]
-    efforts = np.zeros((case.motion.samples, len(case.system.motor_joints)))
-    if case.system.drive == "driven":
-        # What the motors supply: the generalized force the rest leaves on their rows.
-        efforts = -generalized[:, case.motor_velocity_indices()]
+    efforts = case.motor_efforts(generalized)
     patch_path = None
     if case.tree.patch_slots:
         from misalign.plant.tree._patches import PatchPath
